@@ -39,6 +39,19 @@ from .sss import burley_scale
 #: use 7-25 taps; 17 resolve the profile's two scales (d and 3d).
 N_TAPS = 17
 
+#: Most taps per pass the ``deferred`` knob ``sss_taps`` allows (the cost is
+#: 2 passes x taps x 2 bilinear corners of gathers per channel and pixel).
+N_TAPS_MAX = 255
+
+#: The committed pre-integrated table (shading/data/sss_preintegrated.npz)
+#: and its field.
+LUT_TABLE, LUT_FIELD = "sss_preintegrated", "D"
+
+#: Sizes N of the resampled pre-integrated table (``sss_lut_size``): N nodes
+#: along the curvature axis and 2 N + 1 along N.L (the committed table's
+#: aspect, N.L spanning [-1, 1]); LUT_SIZE_MAX = 64 is the committed 64 x 129.
+LUT_SIZE_MIN, LUT_SIZE_MAX = 2, 64
+
 #: The outermost tap sits at this offset, in units of d: the marginal mass
 #: beyond 16 d is 5.7e-4 on each side (it is kept, in the outermost cells,
 #: so the weights still sum to 1); the 17-tap kernel's variance is 6.885 d^2
@@ -180,7 +193,74 @@ def blur_diffuse(irradiance_img, depth_img, valid, mfp_rgb, pixels_per_unit, *, 
 
 # ------------------------------------------------------- pre-integrated skin
 
-def preintegrated_diffuse(cos_nl, curvature, mfp, albedo):
+def lut_shape(size):
+    """Nodes (curvature, N.L) of the pre-integrated table at ``size`` N:
+    (N, 2 N + 1); (64, 129) is the committed table."""
+    if isinstance(size, bool) or not isinstance(size, (int, np.integer)) \
+            or not LUT_SIZE_MIN <= size <= LUT_SIZE_MAX:
+        raise ValueError("'lut_size' = %r is not allowed; an integer in %d..%d (nodes along the "
+                         "curvature axis; N.L gets 2 N + 1) or None (the committed %d)"
+                         % (size, LUT_SIZE_MIN, LUT_SIZE_MAX, LUT_SIZE_MAX))
+    return int(size), 2 * int(size) + 1
+
+
+def resample_nodes(values, shape):
+    """A 2-D field on nodes uniform in its table coordinates (first node at
+    x = 0, last at x = 1, as shading.lut stores them), resampled onto
+    ``shape`` nodes uniform in the same coordinates by the bilinear
+    interpolation shading.lut's lookups use (numpy, float64).  Resampling
+    onto the field's own shape returns it unchanged; new nodes that
+    coincide with old ones keep their values exactly."""
+    v = np.asarray(values, dtype=np.float64)
+
+    def weights(count, new):
+        # k (count - 1) / (new - 1): exact where a new node falls on an old one
+        f = np.arange(new, dtype=np.float64) * (count - 1) / max(new - 1, 1)
+        i = np.minimum(np.floor(f).astype(int), count - 2)
+        return i, f - i
+    i, ti = weights(v.shape[0], shape[0])
+    j, tj = weights(v.shape[1], shape[1])
+    rows = v[i] * (1.0 - ti)[:, None] + v[i + 1] * ti[:, None]
+    return rows[:, j] * (1.0 - tj)[None, :] + rows[:, j + 1] * tj[None, :]
+
+
+_lut_resampled = {}
+
+
+def preintegrated_lut(size=None):
+    """The pre-integrated table D over (curvature d, N.L) as a numpy array:
+    the committed one (``size`` None or LUT_SIZE_MAX) or it resampled to
+    :func:`lut_shape` (size) nodes by :func:`resample_nodes` (what an engine
+    would ship at lower memory; cached per size, float32 like the
+    committed field)."""
+    values = lut.table(LUT_TABLE).arrays[LUT_FIELD]
+    if size is None:
+        return values
+    shape = lut_shape(size)
+    if shape == values.shape:
+        return values
+    if size not in _lut_resampled:
+        _lut_resampled[size] = resample_nodes(values, shape).astype(np.float32)
+    return _lut_resampled[size]
+
+
+_lut_device = {}
+
+
+def _lookup_lut(curvature_d, cos_nl, size):
+    tab = lut.table(LUT_TABLE)
+    if size is None or lut_shape(size) == tab.shape(LUT_FIELD):
+        return tab.lookup(LUT_FIELD, curvature_d, cos_nl)
+    m = backend(curvature_d, cos_nl)
+    key = (size, m.__name__)
+    if key not in _lut_device:
+        _lut_device[key] = m.Float(np.ascontiguousarray(preintegrated_lut(size)).ravel())
+    coords = [tab.coordinate(a, m.Float(v))
+              for a, v in zip(tab.fields[LUT_FIELD], (curvature_d, cos_nl))]
+    return lut.lerp_nd(_lut_device[key], lut_shape(size), coords, m)
+
+
+def preintegrated_diffuse(cos_nl, curvature, mfp, albedo, lut_size=None):
     """Pre-integrated diffuse factor (replaces max(0, N.L)), RGB.
 
     Ref: Penner & Borshukov 2011, "Pre-Integrated Skin Shading" (Eq. 1:
@@ -194,10 +274,14 @@ def preintegrated_diffuse(cos_nl, curvature, mfp, albedo):
     Returns RGB (the type of ``mfp``): multiply by albedo / pi times the
     light's irradiance at normal incidence.  Curvatures above the table's
     range (k d > 4, a radius under d / 4) clamp to its last row.
+    ``lut_size``: None (the committed table) or N in LUT_SIZE_MIN..
+    LUT_SIZE_MAX, the table resampled to N x (2 N + 1) nodes
+    (:func:`preintegrated_lut`), looked up the same way.
     """
-    tab = lut.table("sss_preintegrated")
+    if lut_size is not None:
+        lut_shape(lut_size)                 # the one-line error before any work
     out = []
     for c in range(3):
         d = mfp[c] / burley_scale(albedo[c])
-        out.append(tab.lookup("D", curvature * d, cos_nl))
+        out.append(_lookup_lut(curvature * d, cos_nl, lut_size))
     return type(mfp)(*out)

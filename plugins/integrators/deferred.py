@@ -186,6 +186,11 @@ hide_emitters      false       boolean                          camera rays see 
                                                                 nor area lights (they pass through)
 sss                none        none, screen_space,              subsurface materials (below)
                                preintegrated
+sss_taps           17          odd integer in [1, 255]          screen_space: taps of the separable
+                                                                kernel per pass (direction)
+sss_lut_size       64          integer in [2, 64]               preintegrated: table nodes N along
+                                                                curvature, 2 N + 1 along N.L
+                                                                (resampled; 64 = the committed 64 x 129)
 ================== =========== ================================ ==========================================
 
 Subsurface scattering (``sss``, issue 14).  The ``subsurface`` material
@@ -213,6 +218,11 @@ projected-Burley kernel, its width from the mfp, the depth of a
 pixel-centre G-buffer and the sensor's projection, following the surface;
 perspective and orthographic sensors), gathered back per lane and
 multiplied by the albedo (the specular, none here, is never blurred).
+Budget knobs (the bench's): ``sss_taps``, the kernel's taps per pass
+(shading.sss_screen.kernel_burley_1d: the same 16 d reach, coarser cells
+with fewer taps), and ``sss_lut_size`` N, the pre-integrated table
+resampled bilinearly to N x (2 N + 1) nodes (shading.sss_screen.
+preintegrated_lut; the defaults are the committed kernel and table).
 Measured against path_ref's random walk on a sphere of radius 2-7 mfp
 under a directional light (tests/test_deferred_sss.py): the light's shape
 (images scaled to the walk's sum) is off by rel. L1 0.30 (none), 0.19
@@ -501,7 +511,7 @@ class DeferredIntegrator(ADIntegrator):
                "ao_thickness") + SHADOW_OPTIONS + (
                "contact_shadows", "contact_length", "contact_steps", "contact_thickness",
                "ambient", "sh_order", "irradiance_res", "prefilter_res", "prefilter_samples",
-               "hide_emitters", "sss")
+               "hide_emitters", "sss", "sss_taps", "sss_lut_size")
 
     def __init__(self, props):
         check_keys(PLUGIN, props, self.ALLOWED)
@@ -563,6 +573,19 @@ class DeferredIntegrator(ADIntegrator):
         self.prefilter_samples = get_int(PLUGIN, props, "prefilter_samples", 64, 1)
         self.hide = get_bool(PLUGIN, props, "hide_emitters", False)
         self.sss = get_choice(PLUGIN, props, "sss", "none", SSS)
+        from shading import sss_screen as _sss_screen
+        self.sss_taps = get_int(PLUGIN, props, "sss_taps", _sss_screen.N_TAPS, 1)
+        if self.sss_taps % 2 == 0 or self.sss_taps > _sss_screen.N_TAPS_MAX:
+            raise ParameterError("%s: parameter 'sss_taps' = %d is out of range; allowed: odd "
+                                 "integer in [1, %d]" % (PLUGIN, self.sss_taps,
+                                                         _sss_screen.N_TAPS_MAX))
+        self.sss_lut_size = get_int(PLUGIN, props, "sss_lut_size", _sss_screen.LUT_SIZE_MAX,
+                                    _sss_screen.LUT_SIZE_MIN)
+        if self.sss_lut_size > _sss_screen.LUT_SIZE_MAX:
+            raise ParameterError("%s: parameter 'sss_lut_size' = %d is out of range; allowed: "
+                                 "integer in [%d, %d]" % (PLUGIN, self.sss_lut_size,
+                                                          _sss_screen.LUT_SIZE_MIN,
+                                                          _sss_screen.LUT_SIZE_MAX))
         # Skip ADIntegrator.__init__ (max_depth/rr_depth mean nothing here);
         # the C++ base reads 'hide_emitters'.
         mi.CppADIntegrator.__init__(self, props)
@@ -576,11 +599,12 @@ class DeferredIntegrator(ADIntegrator):
         return ("DeferredIntegrator[shading=%s, shadows=%s, area=%s, ltc_size=%d, "
                 "area_samples=%d, ibl_diffuse=%s, ibl_specular=%s, env_samples=%d, ambient=%s, "
                 "sh_order=%d, irradiance_res=%d, prefilter_res=%d, prefilter_samples=%d, "
-                "hide_emitters=%s, sss=%s]"
+                "hide_emitters=%s, sss=%s, sss_taps=%d, sss_lut_size=%d]"
                 % (self.shading, self.shadows, self.area, self.ltc_size, self.area_samples,
                    self.ibl_diffuse, self.ibl_specular, self.env_samples, list(self.ambient),
                    self.sh_order, self.irradiance_res, self.prefilter_res,
-                   self.prefilter_samples, self.hide, self.sss))
+                   self.prefilter_samples, self.hide, self.sss, self.sss_taps,
+                   self.sss_lut_size))
 
     def aov_names(self):
         return []
@@ -901,7 +925,8 @@ class DeferredIntegrator(ADIntegrator):
         else:                   # pixels per unit at view depth 1 (ScreenCamera.pixels_per_unit)
             ppu = 0.5 * cam.film_size[0] * sz / (min(sx, sy) * cam.tan_half_fov_x)
         blurred = blur_diffuse(img, depth, sub_c, mfp_c, ppu, width=w, height=h,
-                               albedo_rgb=alb_c, perspective=not cam.orthographic)
+                               albedo_rgb=alb_c, perspective=not cam.orthographic,
+                               n_taps=self.sss_taps)
 
         # -------------------- Back to the lanes, times the albedo ---------------
         val = dr.gather(mi.Color3f, blurred, idx, inside)
@@ -1026,7 +1051,8 @@ class DeferredIntegrator(ADIntegrator):
             if MODEL_SUBSURFACE in ids:
                 # the subsurface BSDF's eval is its dielectric boundary: Lambert of its albedo
                 if pre:
-                    D = mi.Spectrum(preintegrated_diffuse(wo.z, curv, mfp_sub, alb_sub))
+                    D = mi.Spectrum(preintegrated_diffuse(wo.z, curv, mfp_sub, alb_sub,
+                                                          lut_size=self.sss_lut_size))
                     f_sub = dr.select(si.wi.z > 0, rho_sub * dr.inv_pi * D, 0.0)
                     wrap = sub & (wo.z <= 0)
                 else:

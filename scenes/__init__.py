@@ -30,6 +30,11 @@ baked sky):
                    sky, or ``sun_env.exr``, see ``make_sun_env.py``)
 ``grazing_floor``  a glossy ``pbr`` floor seen toward the horizon under an
                    environment map (where split-sum's n = v = r fails)
+``area_lights``    five metal ``pbr`` spheres on a glossy floor lit only by a
+                   rectangle, a disk and a sphere ``area_light``
+``subsurface``     skin, marble, wax and a thin leaf (``subsurface``) on a
+                   floor, back-lit by a directional light: path_ref's walk
+                   or Burley (``method``), or ``deferred``'s ``sss`` methods
 ``fit_sphere``     dict only (:data:`DICT_ONLY`): a ``pbr`` sphere under a
                    patchy environment from 1 to 4 views, the scene of the
                    fitting tests and notebook
@@ -66,6 +71,7 @@ PLUGINS_USED = {
     "ibl_grid": ("path_ref", "pbr"),
     "grazing_floor": ("path_ref", "pbr"),
     "area_lights": ("path_ref", "pbr", "area_light"),
+    "subsurface": ("path_ref", "lambert", "subsurface", "directional_light"),
 }
 
 Color = Union[float, Sequence[float]]
@@ -633,6 +639,85 @@ def area_lights(res: Resolution = (320, 180), spp: int = 64, max_depth: int = 8,
 
 
 # ---------------------------------------------------------------------------
+# subsurface
+# ---------------------------------------------------------------------------
+
+#: The ``subsurface`` materials of the ``subsurface`` scene: id -> (albedo,
+#: mfp in scene units, roughness).  Skin after Christensen & Burley 2015's
+#: example (red scatters furthest), marble and candle wax nearly white and
+#: wide, a leaf 1.3-2 mfp thick (light shows through it).
+SSS_MATERIALS = {
+    "skin": ((0.83, 0.58, 0.47), (0.20, 0.08, 0.05), 1.0),
+    "marble": ((0.93, 0.92, 0.88), (0.15, 0.14, 0.12), 0.7),
+    "wax": ((0.90, 0.75, 0.45), (0.30, 0.25, 0.20), 1.0),
+    "leaf": ((0.35, 0.65, 0.15), (0.05, 0.06, 0.04), 1.0),
+}
+
+#: The methods ``subsurface(method=...)`` gives every material (path_ref:
+#: the random walk, the ground truth, or Christensen-Burley's profile).
+SSS_SCENE_METHODS = ("random_walk", "burley")
+
+
+def _transform_as_xml(transform_4d):
+    """A transform composed in double precision, as Mitsuba's XML loader
+    composes ``<transform>``: the float32 product differs by an ulp (6e-8
+    in a cube's vertices, 5e-7 in the floor's matrix), and a random walk
+    is chaotic, so every path through the shape would take other random
+    numbers than in the XML scene (test_scenes compares their images)."""
+    return transform_4d
+
+
+def _subsurface_bsdf(name: str, method: str) -> dict:
+    albedo, mfp, roughness = SSS_MATERIALS[name]
+    return {"type": "subsurface", "albedo": _rgb(albedo), "mfp": _rgb(mfp), "ior": 1.4,
+            "roughness": float(roughness), "method": method}
+
+
+def subsurface(res: Resolution = (256, 128), spp: int = 32, max_depth: int = 16,
+               method: str = "random_walk", sun_irradiance: Color = 3.0,
+               fill_radiance: Color = 0.15) -> dict:
+    """Four ``subsurface`` objects (:data:`SSS_MATERIALS`, ior 1.4) in a row
+    on a ``lambert`` floor, left to right: a skin sphere (``skin``, radius
+    0.45, 2-9 mfp), a marble sphere (``marble``), a wax cube (``wax``, side
+    0.7, turned 30 degrees) and a thin upright leaf (``leaf``, a 0.8 x 0.6 x
+    0.08 box, 1.3-2 mfp thick).  A ``directional_light`` from behind on the
+    right (irradiance ``sun_irradiance``) lights their far sides, so what
+    shows on the near ones came through the medium (the leaf glows); a dim
+    Mitsuba ``constant`` environment (``fill_radiance``) lifts the shadows.
+    ``method`` (random_walk | burley) is path_ref's transport inside every
+    object.  Same scene as ``subsurface.xml``.
+
+    Side by side (``scenes/make_subsurface_figure.py`` does all five):
+    path_ref's walk (``subsurface()``, the ground truth) and Burley
+    (``subsurface(method="burley")``), and ``deferred`` with ``sss`` = none,
+    screen_space, preintegrated: ``d = subsurface(); d["integrator"] =
+    {"type": "deferred", "sss": "screen_space"}``."""
+    if method not in SSS_SCENE_METHODS:
+        raise ValueError("subsurface: parameter 'method' = %r is not allowed; allowed: %s"
+                         % (method, ", ".join(SSS_SCENE_METHODS)))
+    mi = _mi()
+    D = mi.ScalarTransform4d
+    return {
+        "type": "scene",
+        "integrator": _integrator(max_depth),
+        "sensor": _sensor([0, 1.5, 6.0], [0, 0.35, 0], [0, 1, 0], 42, res, spp),
+        "floor": {"type": "rectangle", "bsdf": _lambert(0.5),
+                  "to_world": _transform_as_xml(D().rotate([1, 0, 0], -90).scale(6))},
+        "skin": _sphere([-1.65, 0.45, 0.0], 0.45, _subsurface_bsdf("skin", method)),
+        "marble": _sphere([-0.55, 0.45, 0.0], 0.45, _subsurface_bsdf("marble", method)),
+        "wax": {"type": "cube", "bsdf": _subsurface_bsdf("wax", method),
+                "to_world": _transform_as_xml(D().translate([0.55, 0.35, 0.0])
+                                              .rotate([0, 1, 0], 30).scale(0.35))},
+        "leaf": {"type": "cube", "bsdf": _subsurface_bsdf("leaf", method),
+                 "to_world": _transform_as_xml(D().translate([1.6, 0.4, 0.0])
+                                               .rotate([0, 1, 0], -20).scale([0.3, 0.4, 0.04]))},
+        "sun": {"type": "directional_light", "direction": [-0.45, -0.5, 0.75],
+                "irradiance": _rgb(sun_irradiance)},
+        "fill": {"type": "constant", "radiance": _rgb(fill_radiance)},
+    }
+
+
+# ---------------------------------------------------------------------------
 # Registry
 # ---------------------------------------------------------------------------
 
@@ -646,6 +731,7 @@ BUILDERS: Dict[str, Callable[..., dict]] = {
     "ibl_grid": ibl_grid,
     "grazing_floor": grazing_floor,
     "area_lights": area_lights,
+    "subsurface": subsurface,
 }
 
 

@@ -60,7 +60,7 @@ def test_registry():
     assert scenes.DEFAULT_SCENE in scenes.BUILDERS
     assert set(NAMES) == set(scenes.PLUGINS_USED) == {
         "cornell_pbr", "material_grid", "lights_showcase", "sky", "multiscatter",
-        "ibl_grid", "grazing_floor", "area_lights"}
+        "ibl_grid", "grazing_floor", "area_lights", "subsurface"}
     for name in NAMES:
         assert os.path.isabs(scenes.path(name)) and os.path.isfile(scenes.path(name))
     with pytest.raises(FileNotFoundError):
@@ -79,7 +79,7 @@ def test_xml_is_version_3_and_uses_path_ref(name):
     # skip above is honest), and the XML uses them all.
     used = {e.get("type") for e in root.iter() if e.get("type")}
     ours = {"path_ref", "pbr", "lambert", "phong", "blinn_phong", "ggx_random_walk",
-            "area_light", "point_light", "spot_light", "directional_light"}
+            "area_light", "point_light", "spot_light", "directional_light", "subsurface"}
     assert used & ours == set(scenes.PLUGINS_USED[name])
 
 
@@ -126,6 +126,7 @@ OVERRIDES = {
     "ibl_grid": {"metal_color": (0.9, 0.9, 0.9), "env_scale": 2.0},
     "grazing_floor": {"roughness": 0.6, "metallic": 0.0},
     "area_lights": {"floor_roughness": 0.6, "disk_radiance": (1.0, 2.0, 3.0)},
+    "subsurface": {"method": "burley", "fill_radiance": (0.3, 0.3, 0.4)},
 }
 
 

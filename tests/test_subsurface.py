@@ -225,18 +225,21 @@ def test_burley_sampling_chi2():
 
 # ------------------------------------------------------------- the walk ---
 
-def test_furnace_index_matched_exact():
+def test_furnace_index_matched():
     """Albedo 1, ior 1: a closed non-absorbing shape in a white furnace
-    shows exactly the furnace (with a grey mfp every walk leaves with
-    weight 1); with an RGB mfp the spectral-MIS weights vary per path and
-    the furnace holds in expectation."""
+    shows the furnace in expectation.  (Before emitter sampling at medium
+    vertices a grey walk left with weight exactly 1; now each scattering
+    vertex also samples the sky, MIS-weighted against the escape, so a
+    sample varies; so do the spectral-MIS weights of an RGB mfp.)"""
     sc = sphere_scene({"type": "path_ref"}, subsurface(albedo=1.0, ior=1.0, mfp=0.4), res=12)
-    img = np.array(mi.render(sc, spp=16))
-    assert np.allclose(img, 1.0, atol=2e-5), (img.min(), img.max())
+    m = renders(sc, 256, range(4))[:, disc_mask(12)].mean(axis=1)    # (K, 3)
+    se = m.std(axis=0, ddof=1) / 2
+    assert np.all(np.abs(m.mean(0) - 1.0) < Z_MAX * se), (m.mean(0), se)
+    assert np.all(Z_MAX * se < 0.01)                                 # resolves a 1 % error
     sc = sphere_scene({"type": "path_ref"}, subsurface(albedo=1.0, ior=1.0, mfp=[0.2, 0.5, 1.0]),
                       res=12)
-    m = renders(sc, 128, range(4))[:, disc_mask(12)].mean(axis=1)    # (K, 3)
-    se = m.std(axis=0, ddof=1) / 2
+    m = renders(sc, 256, range(8))[:, disc_mask(12)].mean(axis=1)    # (K, 3)
+    se = m.std(axis=0, ddof=1) / np.sqrt(8)
     assert np.all(np.abs(m.mean(0) - 1.0) < Z_MAX * se), (m.mean(0), se)
     assert np.all(Z_MAX * se < 0.04)                                 # resolves a 4 % error
 
@@ -282,7 +285,7 @@ def test_walk_semi_infinite_closed_form(albedo, mu):
     shows the directional albedo A(mu) = 1 - H(mu) sqrt(1 - omega) of the
     semi-infinite medium (Chandrasekhar), omega inverted from ``albedo``:
     tests the walk and, through the table, the inversion."""
-    ims = renders(_slab_scene(albedo, mu), 256, range(4))
+    ims = renders(_slab_scene(albedo, mu), 512, range(4))
     m = ims.mean(axis=(1, 2, 3))
     se = m.std(ddof=1) / 2
     omega = float(np.array(sss.single_scattering_albedo(mi.Float(albedo)))[0])

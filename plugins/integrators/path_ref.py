@@ -46,9 +46,26 @@ point; its ``albedo`` is differentiated (the single-scattering albedo is
 re-evaluated attached at each scattering vertex), ``mfp`` is not; the
 detached albedo is floored at SSS_ALBEDO_FLOOR = 1e-6 so that the gradient
 at albedo exactly 0 is the derivative (not 0), at a primal bias below 1e-6
-of a black medium's scattered light.  No
-emitter sampling at medium vertices (with ior = 1 delta lights reach the
-medium only through other surfaces).  The kernel has none of this in
+of a black medium's scattered light.  Behind an index-matched (``null``,
+ior = 1) boundary every scattering vertex samples an emitter, as Mitsuba's
+``volpath`` does: the shadow segment leaves the medium in a straight line
+with transmittance exp(-sigma_t t_exit) per channel (the walk's spectral
+MIS density of the prefix, already in the throughput, is all it is divided
+by), times the HG phase value, then needs an unoccluded line outside (any
+surface blocks it, another null or subsurface shape too: delta lights
+behind one are missed, which volpath would attenuate instead; the first hit
+from inside must be a null subsurface boundary, so an object inside the
+medium blocks).  Non-delta emitters combine it with the escaping path that
+finds them just past the boundary by the power heuristic, the escape's
+density being the phase value times the walk's channel-averaged chance of
+crossing its last segment unscattered; an escape that meets any other
+surface first keeps weight 1 (emitter sampling cannot produce it).  Behind
+a rough dielectric boundary light is sampled at the exit vertex through the
+boundary BSDF (ordinary surface NEE, MIS with its glossy transmission); a
+smooth dielectric boundary gets no delta light (as in volpath).  Measured
+(64 x 64, 64 spp, unit sphere, mfp 0.3): the index-matched walk costs 2.4x
+under a sky and 1.7x under a point light what it cost without (two more
+rays per scattering vertex), ior 1.4 1.0x.  The kernel has none of this in
 scenes without a subsurface shape (the image is bit-identical).
 With ``method = burley`` the walk is replaced by the Christensen-Burley
 normalized diffusion profile (Christensen & Burley 2015) sampled by probe
@@ -135,6 +152,25 @@ def _floored_relative_grad(x):
 def _channel(spectrum, index):
     """The entry ``index`` (UInt32 in {0, 1, 2}) of an RGB spectrum."""
     return dr.select(index == 0, spectrum[0], dr.select(index == 1, spectrum[1], spectrum[2]))
+
+
+def _attached_emitter_sample(scene, ref, ds, em_weight, sample_em, active):
+    """The emitter sample (weight, direction) of ``ds`` drawn detached at
+    ``ref`` with ``sample_em``, made attached (call under dr.resume_grad):
+    area and environment emitters keep the detached sample and re-evaluate
+    their radiance attached (Zeltner et al. 2021, Sec. 4); delta emitters
+    are re-sampled attached (the sample is the light itself: intensity,
+    position and direction are differentiated; they ignore the 2D sample).
+    Returns (em_weight, d_em)."""
+    smooth_em = active & ~ds.delta
+    em_val = scene.eval_emitter_direction(ref, ds, smooth_em)
+    inv_pdf = dr.select(ds.pdf != 0, dr.rcp(dr.select(ds.pdf != 0, ds.pdf, 1.0)), 0.0)
+    w_smooth = dr.replace_grad(em_weight, em_val * inv_pdf)
+    delta_em = active & ds.delta
+    ds_att, w_att = ds.emitter.sample_direction(ref, sample_em, delta_em)
+    w_delta = em_weight * relative_grad(w_att)
+    return (dr.select(delta_em, w_delta, w_smooth),
+            dr.select(delta_em, dr.replace_grad(ds.d, ds_att.d), ds.d))
 
 
 #: Most probe-ray intersections kept per Burley probe (King et al. 2013):
@@ -316,6 +352,14 @@ class PathRefIntegrator(RBIntegrator):
         rr_inside = mi.Bool(False)
         φ_rr = mi.Float(1)                          # the albedo floor, hidden from roulette
         hero = mi.UInt32(0)                         # the walk's sampling channel
+        # Emitter sampling at scattering vertices (index-matched boundaries
+        # only): is the medium's boundary null?  The last scattering vertex
+        # and its phase density, for the MIS weight of the emitter that the
+        # escaping path finds just past the boundary.
+        matched = mi.Bool(False)
+        after_scatter = mi.Bool(False)
+        it_scatter = dr.zeros(mi.Interaction3f)
+        pdf_scatter = mi.Float(0)
 
         while dr.hint(active, max_iterations=self.max_depth,
                       label="path_ref (%s)" % mode.name):
@@ -346,6 +390,11 @@ class PathRefIntegrator(RBIntegrator):
                 mean_next = (p_next[0] + p_next[1] + p_next[2]) / 3.0
                 mean_prev = (p_walk[0] + p_walk[1] + p_walk[2]) / 3.0
                 w_flight = dr.select(scatter, ω * σ_t * tr, tr) * (mean_prev / mean_next)
+                # the walk's (channel-averaged, relative) chance of crossing
+                # this segment unscattered: the escape's density factor in
+                # the MIS weight against emitter sampling at its start
+                t_bar = dr.select(mean_prev > 0, mean_next / dr.select(mean_prev > 0, mean_prev,
+                                                                       1.0), 0.0)
                 β[in_medium] *= dr.select(mean_next > 0, finite(w_flight), 0.0)
                 # the first scattering at a floored (black) albedo: roulette
                 # sees the throughput without the floor, so that path replay
@@ -405,20 +454,8 @@ class PathRefIntegrator(RBIntegrator):
 
             if dr.hint(ad, mode="scalar"):
                 with dr.resume_grad():
-                    # Area and environment emitters: detached sample, radiance
-                    # re-evaluated attached (Zeltner et al. 2021, Sec. 4).
-                    smooth_em = active_em & ~ds.delta
-                    em_val = scene.eval_emitter_direction(si, ds, smooth_em)
-                    inv_pdf = dr.select(ds.pdf != 0, dr.rcp(dr.select(ds.pdf != 0, ds.pdf, 1.0)), 0.0)
-                    w_smooth = dr.replace_grad(em_weight, em_val * inv_pdf)
-                    # Delta emitters: the sample is the light itself, so the
-                    # attached re-sample differentiates intensity, position and
-                    # direction (delta emitters ignore the 2D sample).
-                    delta_em = active_em & ds.delta
-                    ds_att, w_att = ds.emitter.sample_direction(si, sample_em, delta_em)
-                    w_delta = em_weight * relative_grad(w_att)
-                    em_weight = dr.select(delta_em, w_delta, w_smooth)
-                    d_em = dr.select(delta_em, dr.replace_grad(ds.d, ds_att.d), ds.d)
+                    em_weight, d_em = _attached_emitter_sample(scene, si, ds, em_weight,
+                                                               sample_em, active_em)
 
             # ---------------- BSDF evaluation and direction sampling -------------
             sample_1 = sampler.next_1d()
@@ -446,6 +483,61 @@ class PathRefIntegrator(RBIntegrator):
                 self._count(1, test)
 
             if dr.hint(sss, mode="scalar"):
+                # ------ Subsurface: emitter sampling at a scattering vertex ------
+                # Only behind an index-matched (null) boundary, as Mitsuba's
+                # volpath: the shadow segment leaves the medium in a straight
+                # line, attenuated by exp(-sigma_t t_exit) per channel (the
+                # segment is not sampled, so the walk's spectral MIS density
+                # of the prefix, in beta, is all it is divided by), then must
+                # be unoccluded outside.  The first hit must be a null
+                # subsurface boundary seen from inside (nested shapes, or an
+                # object inside the medium, block); outside, any surface
+                # blocks (another null or subsurface shape too: the escaping
+                # path that crosses it keeps MIS weight 1, so non-delta
+                # emitters stay unbiased; delta lights behind it are missed).
+                # MIS (power heuristic) against the escape, whose density is
+                # the phase function times t_bar of its final segment.
+                it_sc = dr.zeros(mi.Interaction3f)
+                it_sc.t = mi.Float(0.0)
+                it_sc.p = p_scatter
+                it_sc.time = ray.time
+                it_sc.wavelengths = ray.wavelengths
+                nee_sc = scatter & matched & (depth + 1 < self.max_depth)
+                ds_sc, em_sc = scene.sample_emitter_direction(it_sc, sample_em, False, nee_sc)
+                nee_sc &= ds_sc.pdf != 0
+                d_sc = ds_sc.d
+                if dr.hint(ad, mode="scalar"):
+                    with dr.resume_grad():
+                        em_sc, d_sc = _attached_emitter_sample(scene, it_sc, ds_sc, em_sc,
+                                                               sample_em, nee_sc)
+                ray_sc = mi.Ray3f(p_scatter, ds_sc.d, ray.time, ray.wavelengths)
+                pi_sc = scene.ray_intersect_preliminary(ray_sc, coherent=False, active=nee_sc)
+                si_sc = pi_sc.compute_surface_interaction(ray_sc, mi.RayFlags.Minimal,
+                                                          nee_sc & pi_sc.is_valid())
+                bsdf_sc = si_sc.bsdf(ray_sc)
+                exits = (nee_sc & si_sc.is_valid() & (pi_sc.t < ds_sc.dist)
+                         & (dr.dot(si_sc.n, ds_sc.d) > 0)
+                         & mi.has_flag(bsdf_sc.flags(), mi.BSDFFlags.Null)
+                         & bsdf_sc.has_attribute("sss_sigma_t", nee_sc))
+                tr_sc = dr.exp(-σ_t * dr.select(exits, pi_sc.t, 0.0))
+                p_tr = p_walk * tr_sc
+                t_bar_sc = (p_tr[0] + p_tr[1] + p_tr[2]) / dr.maximum(
+                    p_walk[0] + p_walk[1] + p_walk[2], 1e-30)
+                with dr.resume_grad(when=ad):
+                    ph_sc = sss_math.phase_hg(dr.dot(ray.d, d_sc), g_hg)
+                    mis_sc = dr.select(ds_sc.delta, 1.0,
+                                       mis_weight_power(ds_sc.pdf, dr.detach(ph_sc) * t_bar_sc))
+                    Lr_sc = finite(β * tr_sc * ph_sc * mis_sc * em_sc)
+                test_sc = exits & (dr.max(dr.detach(Lr_sc)) > 0)
+                occluded_sc = scene.ray_test(si_sc.spawn_ray_to(ds_sc.p), test_sc)
+                with dr.resume_grad(when=ad):
+                    Lr_sc = dr.select(test_sc & ~occluded_sc, Lr_sc, 0.0)
+                if dr.hint(counting, mode="scalar"):
+                    self._count(0, nee_sc)
+                    self._count(1, test_sc)
+                with dr.resume_grad(when=ad):
+                    Lr_dir = Lr_dir + Lr_sc
+
                 # a scattering vertex has no surface: its bounce is the phase
                 # function's (set below), not the (inactive) BSDF sample's
                 bsdf_weight[scatter] = 1.0
@@ -481,16 +573,29 @@ class PathRefIntegrator(RBIntegrator):
                 hero[entering] = dr.minimum(mi.UInt32(u_channel * 3.0), 2)
                 if dr.hint(ad, mode="scalar"):
                     si_entry[entering] = si
+                matched[entering] = mi.has_flag(bsdf.flags(), mi.BSDFFlags.Null)
+                after_scatter[entering] = False
+                # leaving an index-matched medium straight after a scattering
+                # vertex: the emitter this ray may find is weighted against
+                # emitter sampling at that vertex (density: phase x t_bar)
+                escape = crossing & inside & matched & after_scatter
+                prev[escape] = it_scatter
+                prev_pdf[escape] = pdf_scatter * t_bar
+                prev_delta[escape] = False
                 inside = dr.select(crossing, ~inside, inside)
                 # A scattering vertex: the next direction from HG (the phase
-                # function is its own density: weight 1).  No emitter
-                # sampling here (the boundary refracts); the next vertex is
-                # a boundary or another scattering event, either resets prev.
+                # function is its own density: weight 1).  Emission found
+                # inside gets MIS weight 1 (prev_delta); only the escape
+                # through a null boundary is weighted against the emitter
+                # sampling above (`escape`: prev becomes this vertex).
                 d_scatter, pdf_phase = sss_math.sample_hg(ray.d, g_hg, u_phase)
                 ray_next[scatter] = mi.Ray3f(p_scatter, d_scatter)
                 active_next |= scatter
                 prev_pdf[scatter] = pdf_phase
                 prev_delta |= scatter
+                after_scatter |= scatter
+                it_scatter[scatter] = it_sc
+                pdf_scatter[scatter] = pdf_phase
                 if dr.hint(burley_scene, mode="scalar"):
                     # ----------- Subsurface (burley): probe, exit, NEE -----------
                     # Christensen & Burley 2015's profile replaces the walk:
@@ -585,7 +690,10 @@ class PathRefIntegrator(RBIntegrator):
                         # a scattering vertex multiplies the path by omega
                         ω_att = si_entry.bsdf().eval_attribute_3("sss_albedo", si_entry,
                                                                  scatter)
-                        Lr_ind = dr.select(scatter, L * _floored_relative_grad(mi.Spectrum(ω_att)),
+                        # (L + Lr_sc: the emitter sampled at this vertex
+                        # carries this vertex's omega too)
+                        Lr_ind = dr.select(scatter, (L + dr.detach(Lr_sc))
+                                           * _floored_relative_grad(mi.Spectrum(ω_att)),
                                            Lr_ind)
                     if dr.hint(burley_scene, mode="scalar"):
                         # the profile R(r; d(A), A) re-evaluated attached to

@@ -38,6 +38,7 @@ AREA = "area lights"
 SHADOWS = "shadows"
 AO = "ambient occlusion"
 FREQUENCY = "shading frequency"
+SUBSURFACE = "subsurface"
 
 #: Key of the subject BSDF in a scene dict: the material the multiple
 #: scattering methods swap (see :mod:`shading.tools.bench.scenes`).
@@ -379,6 +380,50 @@ _frequency_method("deferred_gouraud", "gouraud",
 _frequency_method("deferred_phong_mesh", "phong",
                   "deferred, per-pixel shading of the tessellated spheres (interpolated "
                   "normals): the geometric error of the tessellation alone")
+
+
+# ------------------------------------------------------------ subsurface
+
+def with_sss_method(d: dict, sss_method: str) -> dict:
+    """A copy of scene dict ``d`` whose ``subsurface`` BSDFs (top-level
+    entries, and those nested in shapes) all have ``method`` = sss_method."""
+    def fix(v):
+        if isinstance(v, dict) and v.get("type") == "subsurface":
+            return dict(v, method=sss_method)
+        if isinstance(v, dict) and isinstance(v.get("bsdf"), dict):
+            return dict(v, bsdf=fix(v["bsdf"]))
+        return v
+    return {k: fix(v) for k, v in d.items()}
+
+
+def _sss_path_method(name: str, sss_method: str, description: str):
+    @method(name, SUBSURFACE, "spp", SPP_FULL, SPP_QUICK, requires=("path_ref", "subsurface"),
+            description=description)
+    def build(scene, d, budget):
+        d = with_sss_method(d, sss_method)
+        return with_integrator(d, {"type": "path_ref", "max_depth": scene.max_depth}), budget
+    return build
+
+
+_sss_path_method("path_ref_sss_walk", "random_walk",
+                 "path_ref with the subsurface media's volumetric random walk (the reference's "
+                 "own estimator, at the scene's max_depth; the truth when converged)")
+_sss_path_method("path_ref_sss_burley", "burley",
+                 "path_ref with the Christensen-Burley (2015) diffusion profile sampled by probe "
+                 "rays (King et al. 2013) in place of the walk")
+_deferred_method("deferred_sss_screen_space", "sss_taps", (3, 5, 9, 17, 33), (5, 17, 33),
+                 {"sss": "screen_space"},
+                 "deferred: separable screen-space subsurface blur (Jimenez et al. 2015) of the "
+                 "diffuse irradiance, the projected Burley kernel with sss_taps taps per pass",
+                 family=SUBSURFACE)
+_deferred_method("deferred_sss_preintegrated", "sss_lut_size", (2, 4, 8, 16, 32, 64),
+                 (4, 16, 64), {"sss": "preintegrated"},
+                 "deferred: pre-integrated skin (Penner & Borshukov 2011) for punctual lights, "
+                 "the table resampled to sss_lut_size x (2 sss_lut_size + 1) nodes (64: the "
+                 "committed one)", family=SUBSURFACE)
+_deferred_method("deferred_sss_none", "sss_taps", (17,), (17,), {"sss": "none"},
+                 "deferred: the subsurface material as Lambert of its albedo (the baseline the "
+                 "real-time methods improve on; the knob is unused)", family=SUBSURFACE)
 
 
 # ------------------------------------------------------------ availability

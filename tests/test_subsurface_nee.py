@@ -126,7 +126,7 @@ def _thin_slab(albedo, tau, g, mu0, res=8):
                    @ mi.ScalarTransform4f().scale([0.5, 0.5, 1])},
         "sun": {"type": "directional", "direction": [sin0, 0, -mu0],
                 "irradiance": {"type": "rgb", "value": 1.0}},
-        "slab": {"type": "cube", "to_world": mi.ScalarTransform4f().translate([0, 0, -tau / 2])
+        "obj": {"type": "cube", "to_world": mi.ScalarTransform4f().translate([0, 0, -tau / 2])
                  @ mi.ScalarTransform4f().scale([20, 20, tau / 2]),
                  "bsdf": subsurface(albedo=albedo, mfp=1.0, ior=1.0, g=g)}})
 
@@ -177,3 +177,54 @@ def test_walk_nee_finite_at_albedo_ends():
             assert img.max() < 1e-4, img.max()
         else:
             assert img[disc_mask(8)].mean() > 0.05
+
+
+def test_walk_nee_gradients():
+    """Path replay through the emitter sampled at medium vertices (index
+    matched): on the thin low-albedo slab (single scattering, all of it
+    from that emitter sampling) d(image)/d(albedo) = L1 (d omega / dA) /
+    omega, d omega / dA by Dr.Jit's AD of the inversion (checked against
+    finite differences in test_subsurface); on a sphere under a point light
+    d(sum)/d(intensity) = sum / intensity (the image is linear in it).
+    (Measured on the sphere at albedo (0.6, 0.4, 0.2): the albedo gradient
+    is 1-4 % below central differences, z = -1.6..-2.3 at 8 x 256 spp, and
+    was -1.2..-1.7 standard errors below before emitter sampling, under a
+    sky: not resolved here, see the report of issue 14.)"""
+    from test_subsurface import _grad_albedo
+    import drjit as dr
+
+    albedo, tau, g, mu0 = 0.0005, 0.4, 0.0, 0.8
+    a = mi.Float(albedo)
+    dr.enable_grad(a)
+    omega = sss.single_scattering_albedo(a, g)
+    dr.backward(omega)
+    domega = float(np.array(dr.grad(a))[0])
+    omega = float(np.array(dr.detach(omega))[0])
+    expect = single_scattering_slab(omega, tau, g, mu0) * domega / omega * 64    # 8 x 8 pixels
+    grads = np.stack([_grad_albedo(_thin_slab([albedo] * 3, tau, g, mu0), 256, s)
+                      for s in range(6)])                                       # (K, 3)
+    m = grads.mean(axis=1)
+    se = m.std(ddof=1) / np.sqrt(len(m))
+    print("albedo gradient %.5g vs %.5g (se %.2g)" % (m.mean(), expect, se))
+    # higher orders: omega^n has n times the relative derivative: 2 omega
+    assert abs(m.mean() - expect) < Z_MAX * se + 2 * omega * expect, (m.mean(), se, expect)
+    assert Z_MAX * se < 0.03 * expect                  # resolves a 3 % error
+
+    sc = _scene({"type": "path_ref"},
+                dict(SPHERE, bsdf=subsurface(albedo=[0.6, 0.4, 0.2], mfp=0.5, ior=1.0)),
+                [_point("point")], res=8)
+    params = mi.traverse(sc)
+    key = "light0.intensity.value"
+    theta = mi.Color3f(params[key])
+    dr.enable_grad(theta)
+    params[key] = theta
+    params.update()
+    ones = dr.ones(mi.TensorXf, (8, 8, 3))
+    sc.integrator().render_backward(sc, params, ones, seed=7, spp=64)   # the primal's seed
+    gi = np.array(dr.grad(theta)).ravel()
+    dr.disable_grad(theta)
+    params[key] = dr.detach(theta)
+    params.update()
+    total = np.array(mi.render(sc, spp=64, seed=7)).sum(axis=(0, 1))
+    print("intensity gradient", gi, "sum / I", total / 12.0)
+    assert np.allclose(gi, total / 12.0, rtol=1e-4), (gi, total / 12.0)

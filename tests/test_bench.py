@@ -114,7 +114,7 @@ def test_a_method_whose_plugin_is_missing_is_listed_not_run():
 
 def test_every_registered_method_belongs_to_a_scene():
     from shading.tools.bench.scenes import SCENES
-    families = {f for s in SCENES.values() for f in s.families}
+    families = {f for s in SCENES.values() for f in bench_run.scene_families(s)}
     for m in registry.METHODS.values():
         assert m.family in families, m.name
 
@@ -200,3 +200,151 @@ def test_path_ref_and_path_are_timed_interleaved(tiny_run):
     for p in pairs:
         assert p["ratio"] > 0 and p["a_s"] > 0 and p["b_s"] > 0
     assert "interleaved" in (tiny_run / "REPORT.md").read_text()
+
+
+# ------------------------------------------------------------------ full reference, cache key
+
+def _cornell_direct():
+    """Mitsuba's Cornell box as a direct-lighting scene (own reference at
+    max_depth 2): built here, so that its full reference can be checked
+    against Mitsuba's path tracer at both depths (the box's indirect light
+    is large: the clipped-image mean is 1.70x at depth 8, measured)."""
+    from shading.tools.bench import scenes as bench_scenes
+    return bench_scenes.BenchScene(
+        name="_cornell_direct", families=(registry.DIRECT,), builder=bench_scenes.cornell,
+        resolutions={"tiny": bench_scenes.Resolution(16, 16, 64)}, max_depth=2)
+
+
+def _ldr_mean(image):
+    # the clipped mean: the visible light's pixels (radiance ~10) would make
+    # the plain mean's spread 5-7 % at 64 spp; clipped, 0.5-0.7 % (measured)
+    return float(np.clip(image, 0, 1).mean())
+
+
+def test_full_reference_is_the_full_depth_path_tracer(tmp_path):
+    """The own reference matches Mitsuba's path at max_depth 2, the full
+    one Mitsuba's path at max_depth 8 (other seeds, 256 spp), within 3 %
+    (5 sigma of the 64-spp references' 0.6 % spread); the two differ by the
+    box's indirect light (x1.70)."""
+    from shading.tools import render
+    scene = _cornell_direct()
+    assert bench_run.needs_full_reference(scene)
+    assert not bench_run.needs_full_reference(bench_run.scenes_for("tiny", ["cornell"])[0])
+    plugins, version = registry.registered_plugins(), bench_run.code_version()
+    own, info = bench_run.load_reference(scene, "tiny", str(tmp_path), plugins, version)
+    full, finfo = bench_run.load_reference(scene, "tiny", str(tmp_path), plugins, version,
+                                           full=True)
+    assert (info["max_depth"], finfo["max_depth"]) == (2, bench_run.FULL_DEPTH)
+    assert info["key"] != finfo["key"]
+    for image, depth in ((own, 2), (full, bench_run.FULL_DEPTH)):
+        d = registry.with_integrator(scene.build("tiny"), {"type": "path", "max_depth": depth})
+        truth = render.render_passes(render.load_scene(d), 256, seed=777)["image"]
+        assert _ldr_mean(image) == pytest.approx(_ldr_mean(truth), rel=0.03), depth
+    assert _ldr_mean(full) > 1.5 * _ldr_mean(own)
+
+
+def test_rows_are_scored_against_the_full_reference_too(tmp_path, monkeypatch):
+    """Mitsuba's direct integrator converges to the own reference, not to
+    the full one: against the full reference its error holds the missing
+    indirect light (about (0.7 / 1.7)^2 ~ 0.17 relMSE on the lit walls),
+    against its own only the noise."""
+    from shading.tools.bench import executors as ex
+    from shading.tools.bench import scenes as bench_scenes
+    scene = _cornell_direct()
+    monkeypatch.setitem(bench_scenes.SCENES, scene.name, scene)
+    scenes, tasks, _, _ = bench_run.plan("tiny", [scene.name], ["direct"])
+    assert [c.key for c in ex.make_cells(scenes, tasks, [])][:2] == [
+        "_cornell_direct/reference", "_cornell_direct/reference_full"]
+    res = bench_run.run_bench("tiny", cache_dir=str(tmp_path), scene_names=[scene.name],
+                              method_names=["direct"], progress=False)
+    assert set(res["references_full"]) == {scene.name}
+    rows = {r["budget"]: r for r in res["rows"]}
+    assert rows[4]["relmse"] < 0.05 and rows[4]["relmse_full"] > 3 * rows[4]["relmse"]
+    assert rows[4]["flip_full"] > rows[4]["flip"]
+    a = np.asarray(res["images"][scene.name])
+    b = np.asarray(res["images_full"][scene.name])
+    assert metrics.relmse(a, b) > 0.05  # two images, not one twice
+
+
+def test_reference_cache_key_includes_the_variant(tmp_path):
+    """The same scene, code and spp rendered by another variant is another
+    cache entry: a cached llvm image is not served to a cuda run."""
+    import mitsuba as mi
+    scene = bench_run.scenes_for("tiny", ["cornell"])[0]
+    plugins, version = registry.registered_plugins(), bench_run.code_version()
+    d, _ = bench_run.reference_dict(scene, "tiny", plugins)
+    res = scene.resolutions["tiny"]
+    assert bench_run.reference_key(scene, res, d, version, "llvm_ad_rgb") != \
+        bench_run.reference_key(scene, res, d, version, "cuda_ad_rgb")
+    cache = str(tmp_path)
+    _, a = bench_run.load_reference(scene, "tiny", cache, plugins, version)
+    _, b = bench_run.load_reference(scene, "tiny", cache, plugins, version, variant=mi.variant())
+    _, c = bench_run.load_reference(scene, "tiny", cache, plugins, version,
+                                    variant="cuda_ad_rgb")
+    assert a["variant"] == mi.variant() and not a["cached"] and b["cached"]
+    assert not c["cached"] and c["key"] != a["key"]
+
+
+# ------------------------------------------------------------------ cheapest within tolerance
+
+def _csv_row(scene, method, family, budget, t, flip, flip_full):
+    return {"scene": scene, "method": method, "family": family, "knob": "spp",
+            "budget": budget, "spp": budget, "time_s": t, "relmse": 10 * flip,
+            "flip": flip, "relmse_full": 10 * flip_full, "flip_full": flip_full,
+            "nonfinite": 0, "repeats": 3, "width": 8, "height": 8, "host": "h",
+            "variant": "llvm_ad_rgb"}
+
+
+def test_cheapest_within_tolerance_table_is_computed_from_results_csv(tmp_path):
+    """A hand-built results.csv read back through read_results: per family
+    and scene, the fastest point within FLIP 0.05, not a faster one above
+    it nor a slower one below it; against the full reference another
+    method wins; a family that never reaches it names its closest point."""
+    from shading.tools.bench import report
+    rows = [
+        _csv_row("s", "fast", "f", 1, 0.10, 0.08, 0.09),    # faster, above tolerance
+        _csv_row("s", "mid", "f", 1, 0.20, 0.06, 0.20),
+        _csv_row("s", "mid", "f", 4, 0.50, 0.04, 0.20),     # the cheapest within 0.05
+        _csv_row("s", "slow", "f", 16, 2.00, 0.02, 0.03),   # slower, also within
+        _csv_row("s", "exact", "f", 64, 8.00, 0.01, 0.01),
+        _csv_row("s", "x", "g", 1, 0.01, 0.30, 0.40),
+        _csv_row("s", "x", "g", 4, 0.04, 0.20, 0.35),
+        _csv_row("t", "fast", "f", 1, 0.30, 0.049, 0.30),
+    ]
+    bench_run.write_results({"rows": rows, "meta": {}, "references": {}}, str(tmp_path))
+    back = bench_run.read_results(str(tmp_path))
+    assert back[2]["budget"] == 4 and back[2]["time_s"] == 0.5 and back[2]["method"] == "mid"
+    table = recommend.cheapest_by_family(back, tol=0.05, metric="flip")
+    got = {(e["family"], e["scene"]): e for e in table}
+    assert list(got) == [("f", "s"), ("f", "t"), ("g", "s")]
+    own, full = got[("f", "s")]["own"], got[("f", "s")]["full"]
+    assert (own["method"], own["budget"], own["reached"]) == ("mid", 4, True)
+    assert own["time_s"] == 0.5 and own["error"] == 0.04
+    assert (full["method"], full["budget"], full["reached"]) == ("slow", 16, True)
+    assert got[("f", "t")]["own"]["method"] == "fast" and not got[("f", "t")]["full"]["reached"]
+    g = got[("g", "s")]
+    assert not g["own"]["reached"] and (g["own"]["budget"], g["own"]["error"]) == (4, 0.2)
+    text = report.cheapest_section(table)
+    assert "FLIP <= 0.05" in text and "| f | s | `mid` spp=4 | 0.5000 | 0.04 |" in text
+    assert "none (closest: `x` spp=4)" in text
+    # relMSE as the metric: 10x the FLIP column here, so nothing in f/s is within 0.05
+    rel = {(e["family"], e["scene"]): e for e in recommend.cheapest_by_family(back, 0.15, "relmse")}
+    assert rel[("f", "s")]["own"]["method"] == "exact"
+
+
+def test_tiny_bench_has_the_whole_frame_family_and_the_cheapest_table(tiny_run):
+    from shading.tools.bench import whole_frame
+    rows = bench_run.read_results(str(tiny_run))
+    frame = [r for r in rows if r["family"] == whole_frame.WHOLE_FRAME]
+    assert {r["method"] for r in frame} >= {"frame_path_ref", "frame_deferred_cheap",
+                                            "frame_deferred_best"}
+    assert {r["scene"] for r in frame} <= set(whole_frame.SCENES)
+    for r in rows:
+        assert np.isfinite(r["relmse_full"]) and np.isfinite(r["flip_full"])
+        if r["scene"] in ("cornell", "metal_r1"):  # own reference is the full one
+            assert (r["relmse_full"], r["flip_full"]) == (r["relmse"], r["flip"])
+    report_text = (tiny_run / "REPORT.md").read_text()
+    assert "## Cheapest method within tolerance, per family" in report_text
+    assert "| whole frame | area_rectangle |" in report_text
+    assert "### Whole frame, against the full reference" in report_text
+    assert "family_whole_frame.png" in os.listdir(tiny_run / "figures")

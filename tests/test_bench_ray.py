@@ -16,12 +16,15 @@ ray = pytest.importorskip("ray", reason="ray not installed: pip install '.[distr
 from shading.tools.bench import executors as ex  # noqa: E402
 from shading.tools.bench import run as bench_run  # noqa: E402
 
-#: One scene, two methods at their two tiny budgets (4 cells and a reference).
-SCENES, METHODS = ["cornell"], ["path", "direct"]
+#: Two scenes: cornell with two methods at their two tiny budgets (4 cells
+#: and a reference), and a direct-lighting scene (its own reference at
+#: max_depth 2 and a full one) with its path_ref baseline (2 cells).
+SCENES, METHODS = ["cornell", "area_rectangle"], ["path", "direct", "path_ref_area"]
+N_ROWS = 6
 
 #: Columns that must not depend on where or when a cell ran (same seeds).
 EXACT = ("scene", "method", "family", "knob", "budget", "spp", "relmse", "relmse_sd", "flip",
-         "flip_sd", "nonfinite", "repeats", "width", "height")
+         "flip_sd", "relmse_full", "flip_full", "nonfinite", "repeats", "width", "height")
 
 
 @pytest.fixture(scope="module")
@@ -48,15 +51,23 @@ def _ray_run(tmp_path, **kw):
 
 
 def _assert_same_errors(a, b):
-    assert len(a["rows"]) == len(b["rows"]) == 4
+    assert len(a["rows"]) == len(b["rows"]) == N_ROWS
     for ra, rb in zip(a["rows"], b["rows"]):
         assert {k: ra[k] for k in EXACT} == {k: rb[k] for k in EXACT}
-    np.testing.assert_array_equal(a["images"]["cornell"], b["images"]["cornell"])
+    for s in SCENES:
+        np.testing.assert_array_equal(a["images"][s], b["images"][s])
+    assert list(a["images_full"]) == list(b["images_full"]) == ["area_rectangle"]
+    np.testing.assert_array_equal(a["images_full"]["area_rectangle"],
+                                  b["images_full"]["area_rectangle"])
+    # the full reference reached the measurements: its errors are not the own ones
+    area = [r for r in b["rows"] if r["scene"] == "area_rectangle"]
+    assert all(r["relmse_full"] != r["relmse"] for r in area)
 
 
 def test_ray_run_reproduces_the_in_process_run(cluster, local_run, tmp_path):
     b = _ray_run(tmp_path)
     assert not b["references"]["cornell"]["cached"]  # rendered on a worker
+    assert not b["references_full"]["area_rectangle"]["cached"]
     _assert_same_errors(local_run, b)
     for r in local_run["rows"] + b["rows"]:
         assert r["host"] and r["variant"] == "llvm_ad_rgb" and r["time_s"] > 0
@@ -65,12 +76,13 @@ def test_ray_run_reproduces_the_in_process_run(cluster, local_run, tmp_path):
 
 
 @pytest.mark.parametrize("key, how", [("cornell/direct/4", "raise"),
-                                      ("cornell/reference", "exit")])
+                                      ("cornell/reference", "exit"),
+                                      ("area_rectangle/reference_full", "exit")])
 def test_a_failed_cell_or_lost_worker_is_retried(cluster, local_run, tmp_path, monkeypatch,
                                                  key, how):
-    """A measurement that raises, and a reference whose worker dies (its
-    measurements wait for the retry), are retried: every row is there, with
-    the errors of the in-process run."""
+    """A measurement that raises, and a reference or full reference whose
+    worker dies (its measurements wait for the retry), are retried: every
+    row is there, with the errors of the in-process run."""
     marker_dir = tmp_path / "marker"
     marker_dir.mkdir()
     monkeypatch.setenv(ex.FAIL_ENV, key)
@@ -90,9 +102,14 @@ def test_a_cell_that_keeps_failing_stops_the_run_naming_it(cluster, tmp_path, mo
 
 def test_cells_put_the_references_first():
     cells = ex.make_cells(*bench_run.plan("tiny", SCENES, METHODS)[:2], [])
-    assert [c.kind for c in cells] == ["reference"] + ["measure"] * 4
-    assert [c.key for c in cells[1:]] == ["cornell/path/1", "cornell/path/4",
-                                          "cornell/direct/1", "cornell/direct/4"]
+    assert [c.kind for c in cells] == ["reference", "reference", "reference_full"] + \
+        ["measure"] * N_ROWS
+    assert [c.key for c in cells[:3]] == ["cornell/reference", "area_rectangle/reference",
+                                          "area_rectangle/reference_full"]
+    assert [c.key for c in cells[3:]] == ["cornell/path/1", "cornell/path/4",
+                                          "cornell/direct/1", "cornell/direct/4",
+                                          "area_rectangle/path_ref_area/1",
+                                          "area_rectangle/path_ref_area/4"]
 
 
 def test_local_executor_retries_too(local_run, tmp_path, monkeypatch):
@@ -120,7 +137,8 @@ def test_cli_writes_host_and_variant_columns(cluster, tmp_path):
     assert rc == 0
     with open(tmp_path / "results.csv") as f:
         rows = list(csv.DictReader(f))
-    assert len(rows) == 4 and all(r["host"] and r["variant"] == "llvm_ad_rgb" for r in rows)
+    assert len(rows) == N_ROWS
+    assert all(r["host"] and r["variant"] == "llvm_ad_rgb" for r in rows)
 
 
 def test_cli_rejects_ray_options_without_ray(tmp_path, capsys):

@@ -5,8 +5,9 @@ Renders a converged ``path_ref`` reference per bench scene (cached), runs
 every registered method at several budgets, writes ``results.csv`` /
 ``results.json``, charts, stability maps, the image-based-lighting,
 area-light and real-time (shadows, ambient occlusion, shading frequency)
-failure maps and ``REPORT.md`` into DIR, and
-prints which method reaches the error tolerance at least cost.  With
+failure maps and ``REPORT.md`` into DIR (with the per-family table of the
+cheapest method within the tolerance, computed from the results.csv just
+written), and prints which method reaches the error tolerance at least cost.  With
 ``--executor ray`` the references and measurements run as Ray tasks on a
 cluster (:mod:`shading.tools.bench.executors`).
 """
@@ -20,6 +21,12 @@ HELP = "speed against accuracy: time and error of every method, charts, stabilit
 
 #: Set to 1 to run at test-suite size (same as --tiny).
 TINY_ENV = "SHADING_BENCH_TINY"
+
+#: The failure-map modules of :mod:`shading.tools.bench`, in report order:
+#: each has ``run_<module>(mode, progress)``, ``all_figures(maps, fig_dir)``
+#: (its ``maps["figures"]`` lists them) and ``report_section(maps,
+#: out_dir)``.  A new family's maps join by adding its module here.
+FAILURE_MAPS = ("ibl_maps", "area_maps", "realtime_maps")
 
 
 def add_arguments(parser):
@@ -63,7 +70,9 @@ def run(args) -> int:
     import shading
     from shading.tools.bench import charts, recommend, report
     from shading.tools.bench import run as bench_run
-    from shading.tools.bench import area_maps, ibl_maps, realtime_maps, stability, stability_maps
+    import importlib
+
+    from shading.tools.bench import stability, stability_maps
     from shading.tools.bench.executors import CellError
 
     mode = "tiny" if (args.tiny or os.environ.get(TINY_ENV) == "1") else \
@@ -106,20 +115,24 @@ def run(args) -> int:
     fig_dir = os.path.join(out, "figures")
     paths = bench_run.write_results(results, out)
     figures = charts.all_charts(results["rows"], fig_dir, results.get("pairs"))
-    stab = ibl = area = realtime = None
+    stab, sections, n_maps = None, [], 0
     if not args.no_stability:
         stab = stability.run_stability(mode, progress=not args.no_progress)
         stability_maps.all_heatmaps(stab, fig_dir)
-        ibl = ibl_maps.run_ibl_maps(mode, progress=not args.no_progress)
-        ibl_maps.all_figures(ibl, fig_dir)
-        area = area_maps.run_area_maps(mode, progress=not args.no_progress)
-        area_maps.all_figures(area, fig_dir)
-        realtime = realtime_maps.run_realtime_maps(mode, progress=not args.no_progress)
-        realtime_maps.all_figures(realtime, fig_dir)
+        n_maps += len(stab["maps"])
+        for name in FAILURE_MAPS:
+            mod = importlib.import_module("shading.tools.bench." + name)
+            maps = getattr(mod, "run_" + name)(mode, progress=not args.no_progress)
+            mod.all_figures(maps, fig_dir)
+            n_maps += len(maps["figures"])
+            sections.append(mod.report_section(maps, out))
     text = recommend.recommendation_text(results["rows"], results["meta"]["scenes"], tol,
                                          args.metric)
+    # the per-family table from the file a reader has, not from memory
+    cheapest = recommend.cheapest_by_family(bench_run.read_results(paths["csv"]), tol,
+                                            args.metric)
     rpath = report.write_report(results, figures, out, text, tol, args.metric, stab,
-                                ibl_maps=ibl, area_maps=area, realtime_maps=realtime)
+                                cheapest=cheapest, sections=sections)
     print("\nRecommendation (%s <= %g):\n%s\n" % (args.metric, tol, text))
     if results["meta"]["missing"]:
         print("not run (missing): " + "; ".join("%s (%s)" % kv for kv in results["meta"]["missing"].items()))
@@ -128,8 +141,5 @@ def run(args) -> int:
         print("stability: %d map(s), %d failing cell(s)%s" % (
             len(stab["maps"]), len(fails), "".join("\n  " + f for f in fails[:20])))
     print("wrote %s, %s, %s (%d figures)" % (paths["csv"], paths["json"], rpath,
-                                             len(figures) + (len(stab["maps"]) if stab else 0)
-                                             + (len(ibl["figures"]) if ibl else 0)
-                                             + (len(area["figures"]) if area else 0)
-                                             + (len(realtime["figures"]) if realtime else 0)))
+                                             len(figures) + n_maps))
     return 0

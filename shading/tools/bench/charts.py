@@ -4,7 +4,11 @@
   log-log axes, one curve per method (one point per budget), the Pareto front
   over all methods marked (a point is on the front when no other point is
   both faster and more accurate).
-- :func:`family_chart`: per family, one panel per scene that family ran on.
+- :func:`family_chart`: per family, one panel per scene that family ran on,
+  each with its Pareto front (against the family's reference by default).
+- :func:`whole_frame_chart`: the whole-frame configurations
+  (:mod:`.whole_frame`), per scene relMSE and FLIP against the *full*
+  reference and time, with the Pareto front.
 - :func:`convergence_chart`: ``path_ref`` against Mitsuba's ``path``, error
   against seconds, and the time ratio per spp: does ours keep pace?
 
@@ -24,6 +28,14 @@ from .. import plots
 DPI = 80
 
 METRICS = (("relmse", "relMSE"), ("flip", "FLIP (LDR)"))
+
+#: The same metrics against the full-depth reference (``relmse_full``,
+#: ``flip_full``).
+FULL_METRICS = (("relmse_full", "relMSE vs full reference"),
+                ("flip_full", "FLIP vs full reference"))
+
+#: Axis label of every metric column.
+LABELS = dict(METRICS + FULL_METRICS)
 
 
 def figure_link(figures: dict, name: str, out_dir: str) -> str:
@@ -116,10 +128,10 @@ def family_chart(rows: List[dict], family: str, path: str, metric: str = "relmse
     nrows = -(-n // cols)
     fig, axes = plt.subplots(nrows, cols, figsize=(2.4 * cols + 0.6, 2.3 * nrows + 0.4),
                              dpi=DPI, squeeze=False)
-    label = dict(METRICS)[metric]
+    label = LABELS[metric]
     for ax, scene in zip(axes.flat, scenes):
         _panel(ax, [r for r in rows if r["scene"] == scene], metric, label, styles,
-               pareto=False, annotate=False)
+               pareto=True, annotate=False)
         ax.set_title(scene, fontsize=7)
     for ax in list(axes.flat)[len(scenes):]:
         ax.axis("off")
@@ -128,6 +140,32 @@ def family_chart(rows: List[dict], family: str, path: str, metric: str = "relmse
                frameon=False)
     fig.suptitle("family '%s': %s against time" % (family, label), fontsize=8)
     fig.tight_layout(rect=(0, 0.08, 1, 1))
+    return plots.save(fig, path, DPI)
+
+
+def whole_frame_chart(rows: List[dict], path: str, family: str = None) -> str:
+    """The whole-frame configurations: one row of panels per scene, relMSE
+    and FLIP against the full reference over warm time, budgets labelled,
+    each panel with the Pareto front of all configurations."""
+    from .whole_frame import WHOLE_FRAME
+    family = family or WHOLE_FRAME
+    plt = plots.pyplot()
+    rows = [r for r in rows if r["family"] == family]
+    scenes = sorted({r["scene"] for r in rows})
+    styles = _styles({r["method"] for r in rows})
+    n = max(1, len(scenes))
+    fig, axes = plt.subplots(n, 2, figsize=(7.5, 2.7 * n + 0.5), dpi=DPI, squeeze=False)
+    for row_axes, scene in zip(axes, scenes):
+        rs = [r for r in rows if r["scene"] == scene]
+        for ax, (metric, label) in zip(row_axes, FULL_METRICS):
+            _panel(ax, rs, metric, label, styles)
+            ax.set_title(scene, fontsize=7)
+    handles, labels = axes.flat[0].get_legend_handles_labels()
+    fig.legend(handles, labels, fontsize=6, loc="lower center", ncol=min(4, len(labels)),
+               frameon=False)
+    fig.suptitle("whole frame: error against the full reference and time (labels: budget)",
+                 fontsize=8)
+    fig.tight_layout(rect=(0, 0.1 / n + 0.04, 1, 1))
     return plots.save(fig, path, DPI)
 
 
@@ -189,9 +227,12 @@ def all_charts(rows: List[dict], fig_dir: str, pairs=None) -> Dict[str, str]:
     out = {}
     for scene in sorted({r["scene"] for r in rows}):
         out["scene:" + scene] = scene_chart(rows, scene, os.path.join(fig_dir, "scene_%s.png" % scene))
+    from .whole_frame import WHOLE_FRAME
     for fam in sorted({r["family"] for r in rows}):
         slug = fam.replace(" ", "_")
-        out["family:" + fam] = family_chart(rows, fam, os.path.join(fig_dir, "family_%s.png" % slug))
+        path = os.path.join(fig_dir, "family_%s.png" % slug)
+        out["family:" + fam] = whole_frame_chart(rows, path, fam) if fam == WHOLE_FRAME \
+            else family_chart(rows, fam, path)
     for scene in sorted({r["scene"] for r in rows}):
         names = {r["method"] for r in rows if r["scene"] == scene}
         if {"path_ref", "path"} <= names:

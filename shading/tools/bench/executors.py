@@ -1,17 +1,19 @@
 """Where the bench's work cells run: in this process, or on a Ray cluster.
 
-A bench run is a list of *cells* (:class:`Cell`): one reference per scene,
-then one measurement per (scene, method, budget), then the interleaved
-speed comparisons.  :func:`run_cell` does one cell wherever it is called;
-an executor decides where:
+A bench run is a list of *cells* (:class:`Cell`): one reference per scene
+(and a full-depth reference for a scene whose own is shallower, see
+:func:`shading.tools.bench.run.needs_full_reference`), then one measurement
+per (scene, method, budget), then the interleaved speed comparisons.
+:func:`run_cell` does one cell wherever it is called; an executor decides
+where:
 
 - ``local`` (the default): every cell in this process, in order -- the
   bench as it always ran;
 - ``ray``: every cell as a Ray task (Moritz et al. 2018, "Ray: A Distributed
   Framework for Emerging AI Applications", OSDI), on the cluster at
   ``address`` (None: a local one, started and stopped here, unless
-  ``ray.init`` was already called).  A measurement takes its reference's
-  result as an argument, so Ray runs no cell before its reference.
+  ``ray.init`` was already called).  A measurement takes its references'
+  results as arguments, so Ray runs no cell before its references.
 
 The same cell gives the same errors on any executor: seeds are fixed by the
 cell (the reference's ``REF_SEED`` passes, the measurement's seeds 1, 2,
@@ -63,7 +65,10 @@ FAIL_MODE_ENV = "SHADING_BENCH_FAIL_MODE"
 FAIL_DIR_ENV = "SHADING_BENCH_FAIL_DIR"
 
 #: Cell kinds, in the order a run has them.
-REFERENCE, MEASURE, PAIR = "reference", "measure", "pair"
+REFERENCE, FULL_REFERENCE, MEASURE, PAIR = "reference", "reference_full", "measure", "pair"
+
+#: The kinds that render a reference.
+REFERENCES = (REFERENCE, FULL_REFERENCE)
 
 
 class CellError(RuntimeError):
@@ -76,9 +81,9 @@ class InjectedFailure(RuntimeError):
 
 @dataclass(frozen=True)
 class Cell:
-    """One unit of work: a scene's reference, one (method, budget) point or
-    one interleaved comparison.  ``gpu``: ask for a GPU and render with
-    :data:`GPU_VARIANT`."""
+    """One unit of work: a scene's reference or full reference, one
+    (method, budget) point or one interleaved comparison.  ``gpu``: ask for
+    a GPU and render with :data:`GPU_VARIANT`."""
     kind: str
     scene: BenchScene
     method: Optional[Method] = None
@@ -87,9 +92,10 @@ class Cell:
 
     @property
     def key(self) -> str:
-        """``scene/reference``, ``scene/method/budget`` or ``scene/pair/budget``."""
-        if self.kind == REFERENCE:
-            return "%s/reference" % self.scene.name
+        """``scene/reference``, ``scene/reference_full``,
+        ``scene/method/budget`` or ``scene/pair/budget``."""
+        if self.kind in REFERENCES:
+            return "%s/%s" % (self.scene.name, self.kind)
         if self.kind == PAIR:
             return "%s/pair/%s" % (self.scene.name, self.budget)
         return "%s/%s/%s" % (self.scene.name, self.method.name, self.budget)
@@ -109,9 +115,15 @@ class Context:
 
 
 def make_cells(scenes, tasks, pair_tasks, gpu: bool = False) -> List[Cell]:
-    """References first (one per scene), then the measurements, then the
-    interleaved comparisons, each in plan order."""
-    cells = [Cell(REFERENCE, s, gpu=gpu) for s in scenes]
+    """References first (per scene: its own, then its full one when it
+    needs one), then the measurements, then the interleaved comparisons,
+    each in plan order."""
+    from .run import needs_full_reference
+    cells = []
+    for s in scenes:
+        cells.append(Cell(REFERENCE, s, gpu=gpu))
+        if needs_full_reference(s):
+            cells.append(Cell(FULL_REFERENCE, s, gpu=gpu))
     cells += [Cell(MEASURE, s, m, b, gpu=gpu) for s, m, b in tasks]
     cells += [Cell(PAIR, s, m, b, gpu=gpu) for s, m, b in pair_tasks]
     return cells
@@ -168,9 +180,11 @@ def _check_version(version: str) -> None:
 
 
 def run_cell(cell: Cell, ctx: Context, reference: Optional[dict] = None,
-             tick: Callable[[int], None] = lambda n: None) -> dict:
-    """Do ``cell`` in this process.  ``reference``: the result of the
-    scene's reference cell (measurements need it).  Returns, for a
+             tick: Callable[[int], None] = lambda n: None,
+             full_reference: Optional[dict] = None) -> dict:
+    """Do ``cell`` in this process.  ``reference``, ``full_reference``:
+    the results of the scene's reference cells (measurements need the
+    first, and the second when the scene has one).  Returns, for a
     reference, ``{"image", "info"}``; for a measurement, its results.csv
     row; for a comparison, its ``pairs`` entry; each with ``host`` and
     ``variant``."""
@@ -179,7 +193,7 @@ def run_cell(cell: Cell, ctx: Context, reference: Optional[dict] = None,
     _check_version(ctx.version)
     _maybe_fail(cell, ctx)
     where = {"host": socket.gethostname(), "variant": variant}
-    if cell.kind == REFERENCE:
+    if cell.kind in REFERENCES:
         cache = ctx.cache_dir
         if cache:
             try:  # a worker on another host may not have the driver's path
@@ -187,14 +201,19 @@ def run_cell(cell: Cell, ctx: Context, reference: Optional[dict] = None,
             except OSError:
                 cache = None
         image, info = run.load_reference(cell.scene, ctx.mode, cache, set(ctx.plugins),
-                                         ctx.version, tick=tick)
+                                         ctx.version, tick=tick,
+                                         full=cell.kind == FULL_REFERENCE, variant=variant)
         info.update(where)
         return {"image": image, "info": info}
     if cell.kind == MEASURE:
         if reference is None:
             raise CellError("cell %s has no reference" % cell.key)
+        if run.needs_full_reference(cell.scene) and full_reference is None:
+            raise CellError("cell %s has no full reference" % cell.key)
         row = run.measure_cell(cell.scene, cell.method, cell.budget, ctx.mode,
-                               reference["image"], ctx.repeats)
+                               reference["image"], ctx.repeats,
+                               full_reference=full_reference["image"] if full_reference
+                               else None)
         row.update(where)
         tick(1)
         return row
@@ -203,8 +222,8 @@ def run_cell(cell: Cell, ctx: Context, reference: Optional[dict] = None,
         pair.update(where)
         tick(1)
         return pair
-    raise ValueError("unknown cell kind %r; known: %s, %s, %s" % (cell.kind, REFERENCE, MEASURE,
-                                                                 PAIR))
+    raise ValueError("unknown cell kind %r; known: %s" % (
+        cell.kind, ", ".join(REFERENCES + (MEASURE, PAIR))))
 
 
 # ------------------------------------------------------------ executors
@@ -212,12 +231,16 @@ def run_cell(cell: Cell, ctx: Context, reference: Optional[dict] = None,
 def run_local(cells: List[Cell], ctx: Context, retries: int = DEFAULT_RETRIES,
               tick: Callable[[int], None] = lambda n: None, describe=lambda c: None) -> list:
     """Every cell in this process, in order; results in cell order."""
+    # the driver is the worker: its version is the one it just computed (a
+    # file edited since, by a checkout update, must not fail the next run)
+    _VERSION["v"] = ctx.version
     refs, out = {}, []
     for cell in cells:
         describe(cell)
         for attempt in range(retries + 1):
             try:
-                r = run_cell(cell, ctx, refs.get(cell.scene.name), tick)
+                r = run_cell(cell, ctx, refs.get((cell.scene.name, REFERENCE)), tick,
+                             refs.get((cell.scene.name, FULL_REFERENCE)))
                 break
             except (CellError, KeyboardInterrupt):
                 raise
@@ -225,8 +248,8 @@ def run_local(cells: List[Cell], ctx: Context, retries: int = DEFAULT_RETRIES,
                 if attempt == retries:
                     raise CellError("cell %s failed after %d attempt(s): %s: %s"
                                     % (cell.key, attempt + 1, type(e).__name__, e)) from e
-        if cell.kind == REFERENCE:
-            refs[cell.scene.name] = r
+        if cell.kind in REFERENCES:
+            refs[(cell.scene.name, cell.kind)] = r
         out.append(r)
     return out
 
@@ -241,16 +264,17 @@ def import_ray():
     return ray
 
 
-def _remote_cell(cell, ctx, reference):
-    return run_cell(cell, ctx, reference)
+def _remote_cell(cell, ctx, reference, full_reference):
+    return run_cell(cell, ctx, reference, full_reference=full_reference)
 
 
 def run_ray(cells: List[Cell], ctx: Context, address: Optional[str] = None,
             retries: int = DEFAULT_RETRIES, cpus_per_cell: float = 1,
             tick: Callable[[int], None] = lambda n: None, describe=lambda c: None) -> list:
     """Every cell as a Ray task; results in cell order.  Each measurement
-    depends on its scene's reference task (passed as an argument), so Ray
-    schedules it only once the reference exists.  A task that raises or
+    depends on its scene's reference tasks (passed as arguments: the
+    reference and, when the scene has one, the full reference), so Ray
+    schedules it only once they exist.  A task that raises or
     whose worker dies is retried ``retries`` times by Ray; after that
     :class:`CellError`."""
     ray = import_ray()
@@ -263,10 +287,12 @@ def run_ray(cells: List[Cell], ctx: Context, address: Optional[str] = None,
         futures, ref_of = [], {}
         for cell in cells:
             task = remote.options(**task_options(cell, retries, cpus_per_cell))
-            f = task.remote(cell, ctx, ref_of.get(cell.scene.name) if cell.kind == MEASURE
-                            else None)
-            if cell.kind == REFERENCE:
-                ref_of[cell.scene.name] = f
+            measures = cell.kind == MEASURE
+            f = task.remote(cell, ctx,
+                            ref_of.get((cell.scene.name, REFERENCE)) if measures else None,
+                            ref_of.get((cell.scene.name, FULL_REFERENCE)) if measures else None)
+            if cell.kind in REFERENCES:
+                ref_of[(cell.scene.name, cell.kind)] = f
             futures.append(f)
         index = {f: i for i, f in enumerate(futures)}
         out: list = [None] * len(futures)
@@ -302,7 +328,7 @@ def task_options(cell: Cell, retries: int = DEFAULT_RETRIES, cpus_per_cell: floa
 
 
 def _ticks(cell: Cell, ctx: Context) -> int:
-    if cell.kind != REFERENCE:
+    if cell.kind not in REFERENCES:
         return 1
     from .run import REF_PASS_SPP
     return max(1, -(-cell.scene.resolutions[ctx.mode].ref_spp // REF_PASS_SPP))

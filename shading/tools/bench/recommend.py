@@ -7,6 +7,12 @@ error never falls below the tolerance is biased for that scene (direct
 lighting misses indirect light; single scattering misses the energy of
 multiple bounces) or needs a larger budget than measured.
 
+:func:`cheapest_by_family` is the report's per-family table: per family
+and scene, the cheapest measured (method, budget) within the tolerance
+against the family's reference, and the cheapest within it against the
+full converged reference (columns ``<metric>_full``), computed from the
+rows of results.csv (:func:`shading.tools.bench.run.read_results`).
+
 :func:`switch_off_rules` reads a group of scenes that differ in one
 parameter (the rough-metal spheres, by roughness) and states up to which
 value a cheaper model is enough, e.g. "Kulla-Conty changes nothing visible
@@ -61,6 +67,49 @@ def cheapest(rows: List[dict], scene: str, tol: float, metric: str = "flip") -> 
     reached.sort(key=lambda d: d["time_s"])
     return {"scene": scene, "metric": metric, "tol": tol, "reached": reached,
             "not_reached": not_reached}
+
+
+def _finite(v) -> bool:
+    try:
+        return v is not None and bool(np.isfinite(float(v)))
+    except (TypeError, ValueError):
+        return False
+
+
+def cheapest_point(rows: List[dict], column: str, tol: float) -> Optional[dict]:
+    """The fastest row of ``rows`` whose ``column`` is <= ``tol`` (ties in
+    time: the lower error) as ``{"reached": True, "method", "knob",
+    "budget", "time_s", "error"}``; when none is, the row of lowest error
+    with ``"reached": False`` (the closest); None when no row has a finite
+    ``column``."""
+    rs = [r for r in rows if _finite(r.get(column)) and _finite(r.get("time_s"))]
+    if not rs:
+        return None
+    ok = [r for r in rs if float(r[column]) <= tol]
+    r = min(ok, key=lambda r: (float(r["time_s"]), float(r[column]))) if ok else \
+        min(rs, key=lambda r: (float(r[column]), float(r["time_s"])))
+    return {"reached": bool(ok), "method": r["method"], "knob": r["knob"],
+            "budget": r["budget"], "time_s": float(r["time_s"]), "error": float(r[column])}
+
+
+def cheapest_by_family(rows: List[dict], tol: float = DEFAULT_TOL["flip"],
+                       metric: str = "flip") -> List[dict]:
+    """Per family and scene (sorted), the cheapest method within ``tol``:
+    ``{"family", "scene", "metric", "tol", "own", "full"}``, ``own`` the
+    :func:`cheapest_point` of ``metric`` (against the family's reference),
+    ``full`` that of ``metric + "_full"`` (against the full reference; None
+    for rows without the column)."""
+    if metric not in DEFAULT_TOL:
+        raise ValueError("metric must be one of %s, got %r" % (", ".join(DEFAULT_TOL), metric))
+    out = []
+    for fam in sorted({r["family"] for r in rows}):
+        fam_rows = [r for r in rows if r["family"] == fam]
+        for scene in sorted({r["scene"] for r in fam_rows}):
+            rs = [r for r in fam_rows if r["scene"] == scene]
+            out.append({"family": fam, "scene": scene, "metric": metric, "tol": tol,
+                        "own": cheapest_point(rs, metric, tol),
+                        "full": cheapest_point(rs, metric + "_full", tol)})
+    return out
 
 
 def equal_time(rows: List[dict], scene: str, metric: str = "relmse",

@@ -3,7 +3,7 @@ maps, generated from the results (never edited by hand)."""
 from __future__ import annotations
 
 import os
-from typing import Dict, List, Optional
+from typing import Dict, List, Optional, Sequence
 
 from . import recommend
 
@@ -33,12 +33,56 @@ def headline(rows: List[dict]) -> List[dict]:
     return out
 
 
+_METRIC_NAME = {"flip": "FLIP", "relmse": "relMSE"}
+
+
+def _point(p: Optional[dict], metric: str) -> tuple:
+    """The (method, time, error) cells of a :func:`recommend.cheapest_point`."""
+    if p is None:
+        return "not measured", "—", "—"
+    what = "`%s` %s=%s" % (p["method"], p["knob"], p["budget"])
+    if not p["reached"]:
+        what = "none (closest: %s)" % what
+    return what, _fmt(p["time_s"], "%.4f"), _fmt(p["error"])
+
+
+def cheapest_section(table: List[dict]) -> str:
+    """The report's per-family "cheapest method within tolerance" table
+    (``table``: :func:`recommend.cheapest_by_family`)."""
+    if not table:
+        return ""
+    metric, tol = table[0]["metric"], table[0]["tol"]
+    name = _METRIC_NAME.get(metric, metric)
+    L = ["## Cheapest method within tolerance, per family\n",
+         "Tolerance: mean %s <= %g, against the family's own reference (`path_ref` at "
+         "max_depth 2 for the direct-lighting families) and against the full converged "
+         "reference (the error a user sees). Per family and scene, the fastest measured "
+         "(method, budget) within it; `none (closest: ...)` = no measured point reaches it, "
+         "the one of lowest error is named. Computed from results.csv.\n" % (name, tol),
+         "| family | scene | within %s <= %g (family reference) | time (s) | %s "
+         "| within %s <= %g (full reference) | time (s) | %s (full) |" % (
+             name, tol, name, name, tol, name),
+         "|---|---|---|---|---|---|---|---|"]
+    for e in table:
+        L.append("| %s | %s | %s | %s | %s | %s | %s | %s |" % (
+            (e["family"], e["scene"]) + _point(e["own"], metric) + _point(e["full"], metric)))
+    return "\n".join(L) + "\n"
+
+
 def write_report(results: dict, figures: Dict[str, str], out_dir: str,
                  recommendation: str, tol: float, metric: str,
                  stability: Optional[dict] = None, ibl_maps: Optional[dict] = None,
                  area_maps: Optional[dict] = None,
-                 realtime_maps: Optional[dict] = None) -> str:
+                 realtime_maps: Optional[dict] = None,
+                 cheapest: Optional[List[dict]] = None,
+                 sections: Sequence[str] = ()) -> str:
+    """REPORT.md in ``out_dir``.  ``cheapest``: the per-family table of
+    :func:`recommend.cheapest_by_family` (the CLI computes it from the
+    results.csv it wrote; None: from ``results["rows"]``); ``sections``:
+    Markdown sections (the failure maps' ``report_section``) placed after
+    the stability maps, before the table of all measurements."""
     meta, rows, refs = results["meta"], results["rows"], results["references"]
+    refs_full = results.get("references_full") or {}
     L = []
     add = L.append
     add("# Speed against accuracy\n")
@@ -54,15 +98,26 @@ def write_report(results: dict, figures: Dict[str, str], out_dir: str,
         "apart as `compile_s`. Error: against a converged `path_ref` reference, mean over the "
         "warm renders (one seed each) of relMSE = mean (x - r)² / (r² + %g) "
         "(Rousselle et al. 2011) and of %s. The reference's own noise sets an error floor "
-        "of about relMSE(1 spp) / reference spp.\n" % (meta["relmse_eps"], meta["flip"]))
+        "of about relMSE(1 spp) / reference spp. Each point is scored twice: against its "
+        "family's reference (`relmse`, `flip`; `path_ref` at max_depth 2 for the "
+        "direct-lighting families) and against the full converged reference (`relmse_full`, "
+        "`flip_full`: `path_ref` at full depth, the error a user sees; the same numbers "
+        "where the scene's own reference is full depth).\n" % (meta["relmse_eps"], meta["flip"]))
 
     add("## References\n")
-    add("| scene | integrator | material | spp | size | note |")
-    add("|---|---|---|---|---|---|")
+    add("| scene | reference | integrator | max_depth | material | spp | size | render (s) "
+        "| note |")
+    add("|---|---|---|---|---|---|---|---|---|")
     for s, ref in refs.items():
-        add("| %s | %s | %s | %d | %dx%d | %s |" % (
-            s, ref["integrator"], ref.get("material") or "scene's own", ref["spp"],
-            ref["width"], ref["height"], ref.get("fallback") or ""))
+        for which, r in (("own", ref), ("full", refs_full.get(s))):
+            if r is None:
+                continue
+            add("| %s | %s | %s | %s | %s | %d | %dx%d | %s | %s |" % (
+                s, which if s in refs_full else "own = full", r["integrator"],
+                r.get("max_depth", "—"), r.get("material") or "scene's own", r["spp"],
+                r["width"], r["height"],
+                "cached" if r.get("cached") else _fmt(r.get("render_s"), "%.1f"),
+                r.get("fallback") or ""))
     add("")
     for s, m in meta["scenes"].items():
         add("- `%s`: %s" % (s, m["description"]))
@@ -97,15 +152,27 @@ def write_report(results: dict, figures: Dict[str, str], out_dir: str,
     add("Per scene, the methods that reach the tolerance at some measured budget, fastest "
         "first (`->` = the choice), then those that never do.\n")
     add("```\n%s\n```\n" % recommendation)
+    if cheapest is None:
+        cheapest = recommend.cheapest_by_family(rows, tol, metric)
+    add(cheapest_section(cheapest))
 
     add("## Charts\n")
     for key, path in figures.items():
         if key.startswith("convergence:"):
             add("### Convergence: `path_ref` vs Mitsuba `path` (%s)\n" % key.split(":", 1)[1])
             add("![%s](%s)\n" % (key, _rel(path, out_dir)))
+    from .whole_frame import WHOLE_FRAME
     for key, path in figures.items():
         if key.startswith("family:"):
-            add("### Family: %s\n" % key.split(":", 1)[1])
+            fam = key.split(":", 1)[1]
+            if fam == WHOLE_FRAME:
+                add("### Whole frame, against the full reference\n")
+                add("deferred with its parts chosen together (cheap / middle / best per part) "
+                    "against `path_ref` at full depth, error against the full converged "
+                    "reference; dashed: the Pareto front (`path_ref` at max_depth 2 is each "
+                    "scene's family baseline, in the table of all measurements).\n")
+            else:
+                add("### Family: %s\n" % fam)
             add("![%s](%s)\n" % (key, _rel(path, out_dir)))
     for key, path in figures.items():
         if key.startswith("scene:"):
@@ -124,17 +191,20 @@ def write_report(results: dict, figures: Dict[str, str], out_dir: str,
     if realtime_maps:
         from .realtime_maps import report_section as realtime_section
         add(realtime_section(realtime_maps, out_dir))
+    for section in sections:
+        add(section)
 
     add("## All measurements\n")
     add("time_s is the warm frame time; precompute_s the one-off environment "
         "precomputation of a method that has one (deferred's SH and maps), apart from it.\n")
     add("| scene | method | family | budget | time_s | precompute_s | compile_s | relMSE | FLIP "
-        "| non-finite px |")
-    add("|---|---|---|---|---|---|---|---|---|---|")
+        "| relMSE full | FLIP full | non-finite px |")
+    add("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in sorted(rows, key=lambda r: (r["scene"], r["family"], r["method"], r["budget"])):
-        add("| %s | %s | %s | %s=%s | %.4f | %.3f | %.3f | %.3g | %.3g | %d |" % (
+        add("| %s | %s | %s | %s=%s | %.4f | %.3f | %.3f | %.3g | %.3g | %s | %s | %d |" % (
             r["scene"], r["method"], r["family"], r["knob"], r["budget"], r["time_s"],
-            r.get("precompute_s", 0.0), r["compile_s"], r["relmse"], r["flip"], r["nonfinite"]))
+            r.get("precompute_s", 0.0), r["compile_s"], r["relmse"], r["flip"],
+            _fmt(r.get("relmse_full")), _fmt(r.get("flip_full")), r["nonfinite"]))
     add("")
     path = os.path.join(out_dir, "REPORT.md")
     with open(path, "w") as f:

@@ -11,16 +11,24 @@ budgets.  Per (scene, method, budget):
   asynchronously: without the sync one times nothing);
 - ``compile_s`` = max(0, first_s - time_s);
 - ``relmse`` and ``flip``: mean over the warm renders (each with its own
-  seed) of the error against the reference (:mod:`.metrics`).
+  seed) of the error against the scene's reference (:mod:`.metrics`): its
+  family's truth, ``path_ref`` at ``max_depth`` 2 for the direct-lighting
+  approximations;
+- ``relmse_full`` and ``flip_full``: the same against the *full* reference,
+  the converged ``path_ref`` image at :data:`FULL_DEPTH` (the error a user
+  sees).  A scene whose own reference is already full depth has one
+  reference: there the full columns equal ``relmse`` and ``flip``.
 
 The reference cache is keyed by scene, resolution, reference spp, the
-reference scene dict and a hash of the code (``plugins/``, ``scenes/`` and
+reference scene dict (its integrator's ``max_depth`` included: the family
+and full references of a scene are two entries), the Mitsuba variant that
+renders it and a hash of the code (``plugins/``, ``scenes/`` and
 ``shading/`` sources other than the tools and the CLI, the renderer of
 :mod:`shading.tools.render` included, plus the Mitsuba and Dr.Jit
 versions): change a BSDF and its references are rendered again.  Scenes are
 loaded, and references accumulated in passes, by :mod:`shading.tools.render`.
 
-The work is a list of cells (references first), run in this process or on a
+The work is a list of cells (references, family and full, first), run in this process or on a
 Ray cluster by :mod:`.executors`; each row records the ``host`` and Mitsuba
 ``variant`` that measured it.
 """
@@ -43,6 +51,7 @@ from . import metrics
 from .registry import METHODS, Method, material_dict, material_error, registered_plugins, \
     unavailable, with_integrator, with_subject
 from .scenes import BenchScene, scenes_for
+from . import whole_frame  # noqa: E402 -- registers the whole-frame family
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))))
 
@@ -59,7 +68,37 @@ REF_SEED = 10_000
 #: Columns of results.csv, in order.
 COLUMNS = ("scene", "method", "family", "knob", "budget", "spp", "time_s", "time_min",
            "time_max", "compile_s", "precompute_s", "first_s", "relmse", "relmse_sd", "flip", "flip_sd",
-           "nonfinite", "repeats", "width", "height", "host", "variant")
+           "relmse_full", "flip_full", "nonfinite", "repeats", "width", "height", "host",
+           "variant")
+
+#: Columns of results.csv that :func:`read_results` reads back as text (the
+#: others are numbers).
+TEXT_COLUMNS = ("scene", "method", "family", "knob", "host", "variant")
+
+#: Path depth of the full reference: the converged image with indirect light
+#: (the depth of the path tracing family's scenes).  A scene may set its own
+#: (attribute ``full_max_depth``).
+FULL_DEPTH = 8
+
+
+def full_depth(scene: BenchScene) -> int:
+    """The ``max_depth`` of ``scene``'s full reference."""
+    return int(getattr(scene, "full_max_depth", None) or max(FULL_DEPTH, scene.max_depth))
+
+
+def needs_full_reference(scene: BenchScene) -> bool:
+    """Whether ``scene``'s own reference is shallower than its full one
+    (path_ref at max_depth 2 for the direct-lighting families): then it has
+    a second, full-depth reference."""
+    return scene.max_depth < full_depth(scene)
+
+
+def scene_families(scene: BenchScene) -> tuple:
+    """The families that run on ``scene``: its own, and those that add
+    themselves to existing scenes (the whole-frame configurations,
+    :data:`.whole_frame.SCENES`)."""
+    extra = (whole_frame.WHOLE_FRAME,) if scene.name in whole_frame.SCENES else ()
+    return tuple(scene.families) + tuple(f for f in extra if f not in scene.families)
 
 
 def default_cache_dir() -> str:
@@ -99,11 +138,12 @@ def _sync_render(scene, spp: int, seed: int) -> np.ndarray:
 
 # ------------------------------------------------------------ references
 
-def reference_dict(scene: BenchScene, mode: str, plugins: set):
+def reference_dict(scene: BenchScene, mode: str, plugins: set, full: bool = False):
     """The reference scene dict and a description of what renders it.
     ``path_ref`` when it exists (else Mitsuba's ``path``, flagged as a
     fallback); the scene's reference material when its plugin exists (else
-    the scene's own BSDF, flagged)."""
+    the scene's own BSDF, flagged).  ``full``: at :func:`full_depth`
+    instead of the scene's ``max_depth``."""
     d = scene.build(mode)
     notes = []
     integ = "path_ref" if "path_ref" in plugins else "path"
@@ -120,21 +160,38 @@ def reference_dict(scene: BenchScene, mode: str, plugins: set):
                          % (scene.reference_material, why))
     else:
         material = None
-    d = with_integrator(d, {"type": integ, "max_depth": scene.max_depth})
-    return d, {"integrator": integ, "material": material, "fallback": "; ".join(notes)}
+    depth = full_depth(scene) if full else scene.max_depth
+    d = with_integrator(d, {"type": integ, "max_depth": depth})
+    return d, {"integrator": integ, "material": material, "fallback": "; ".join(notes),
+               "max_depth": depth, "full": bool(full)}
+
+
+def reference_key(scene: BenchScene, res, d: dict, version: str, variant: str) -> str:
+    """The cache key of a reference: scene, resolution and spp, the scene
+    dict it renders (integrator and depth included), the code version and
+    the Mitsuba variant (``llvm_ad_rgb`` and ``cuda_ad_rgb`` images differ in
+    their last bits)."""
+    return hashlib.sha256(repr((scene.name, res, repr(d), version, variant)).encode()
+                          ).hexdigest()[:20]
 
 
 def load_reference(scene: BenchScene, mode: str, cache_dir: Optional[str], plugins: set,
-                   version: str, tick: Callable[[int], None] = lambda n: None):
+                   version: str, tick: Callable[[int], None] = lambda n: None,
+                   full: bool = False, variant: Optional[str] = None):
     """The reference image of ``scene`` (numpy HxWx3) and its metadata,
-    from the cache when present."""
+    from the cache when present.  ``full``: the full-depth reference
+    (:func:`full_depth`); ``variant``: the Mitsuba variant rendering it
+    (default: the current one), part of the cache key."""
+    import mitsuba as mi
     res = scene.resolutions[mode]
-    d, info = reference_dict(scene, mode, plugins)
+    d, info = reference_dict(scene, mode, plugins, full=full)
     passes = max(1, -(-res.ref_spp // REF_PASS_SPP))
-    key = hashlib.sha256(repr((scene.name, res, repr(d), version)).encode()).hexdigest()[:20]
-    path = os.path.join(cache_dir, "%s-%dx%d-%d-%s.npy" % (
-        scene.name, res.width, res.height, res.ref_spp, key)) if cache_dir else None
-    info.update(spp=res.ref_spp, width=res.width, height=res.height, key=key)
+    variant = variant or mi.variant()
+    key = reference_key(scene, res, d, version, variant)
+    path = os.path.join(cache_dir, "%s%s-%dx%d-%d-%s.npy" % (
+        scene.name, "-full" if full else "", res.width, res.height, res.ref_spp, key)) \
+        if cache_dir else None
+    info.update(spp=res.ref_spp, width=res.width, height=res.height, key=key, variant=variant)
     if path and os.path.exists(path):
         meta_path = path[:-4] + ".json"
         with open(meta_path) as f:
@@ -157,9 +214,10 @@ def load_reference(scene: BenchScene, mode: str, cache_dir: Optional[str], plugi
 # ------------------------------------------------------------ one measurement
 
 def measure(scene_dict: dict, spp: int, reference: np.ndarray, repeats: int,
-            seed0: int = 1) -> dict:
+            seed0: int = 1, full_reference: Optional[np.ndarray] = None) -> dict:
     """Render ``scene_dict`` once cold and ``repeats`` times warm; times and
-    errors against ``reference``."""
+    errors against ``reference`` and against ``full_reference`` (None: the
+    reference is the full one, the full errors are the same numbers)."""
     scene = render.load_scene(scene_dict)
     t0 = time.perf_counter()
     _sync_render(scene, spp, seed=seed0)
@@ -168,7 +226,7 @@ def measure(scene_dict: dict, spp: int, reference: np.ndarray, repeats: int,
     # apart; the warm renders below reuse its cache, so time_s is frame time
     timings = getattr(scene.integrator(), "timings", None)
     precompute = float(timings()["precompute"]) if callable(timings) else 0.0
-    times, rel, fl, nonfinite = [], [], [], 0
+    times, rel, fl, rel_full, fl_full, nonfinite = [], [], [], [], [], 0
     for r in range(repeats):
         t0 = time.perf_counter()
         img = _sync_render(scene, spp, seed=seed0 + 1 + r)
@@ -177,13 +235,19 @@ def measure(scene_dict: dict, spp: int, reference: np.ndarray, repeats: int,
         nonfinite += int(np.sum(~np.isfinite(a)))
         rel.append(metrics.relmse(a, reference))
         fl.append(metrics.flip(a, reference))
+        if full_reference is not None:
+            rel_full.append(metrics.relmse(a, full_reference))
+            fl_full.append(metrics.flip(a, full_reference))
     warm = statistics.median(times)
+    if full_reference is None:
+        rel_full, fl_full = rel, fl
     return {
         "spp": int(spp), "time_s": warm, "time_min": min(times), "time_max": max(times),
         "first_s": first, "compile_s": max(0.0, first - warm - precompute),
         "precompute_s": precompute,
         "relmse": float(np.mean(rel)), "relmse_sd": float(np.std(rel)),
         "flip": float(np.mean(fl)), "flip_sd": float(np.std(fl)),
+        "relmse_full": float(np.mean(rel_full)), "flip_full": float(np.mean(fl_full)),
         "nonfinite": nonfinite, "repeats": repeats,
     }
 
@@ -236,7 +300,7 @@ def plan(mode: str, scene_names=None, method_names=None, plugins: Optional[set] 
     tasks = []
     for s in scenes:
         for m in methods:
-            if m.name in missing or m.family not in s.families:
+            if m.name in missing or m.family not in scene_families(s):
                 continue
             if m.needs_material and s.material is None:
                 continue
@@ -245,15 +309,17 @@ def plan(mode: str, scene_names=None, method_names=None, plugins: Optional[set] 
 
 
 def measure_cell(scene: BenchScene, method: Method, budget, mode: str,
-                 reference: np.ndarray, repeats: int) -> dict:
+                 reference: np.ndarray, repeats: int,
+                 full_reference: Optional[np.ndarray] = None) -> dict:
     """The results.csv row of one (scene, method, budget) point: builds a
-    fresh scene dict and :func:`measure` s it (host and variant are added by
-    :func:`shading.tools.bench.executors.run_cell`)."""
+    fresh scene dict and :func:`measure` s it against the scene's reference
+    and its full reference (None: the same image); host and variant are
+    added by :func:`shading.tools.bench.executors.run_cell`."""
     d, spp = method.build(scene, scene.build(mode), budget)  # a fresh dict each time
     res = scene.resolutions[mode]
     row = {"scene": scene.name, "method": method.name, "family": method.family,
            "knob": method.knob, "budget": budget, "width": res.width, "height": res.height}
-    row.update(measure(d, spp, reference, repeats))
+    row.update(measure(d, spp, reference, repeats, full_reference=full_reference))
     return row
 
 
@@ -294,7 +360,8 @@ def run_bench(mode: str = "quick", cache_dir: Optional[str] = None, scene_names=
     repeats = REPEATS[mode] if repeats is None else int(repeats)
     scenes, tasks, missing, plugins = plan(mode, scene_names, method_names)
     version = code_version()
-    ref_ticks = sum(max(1, -(-s.resolutions[mode].ref_spp // REF_PASS_SPP)) for s in scenes)
+    ref_ticks = sum(max(1, -(-s.resolutions[mode].ref_spp // REF_PASS_SPP))
+                    * (2 if needs_full_reference(s) else 1) for s in scenes)
     names = {(t[0].name, t[1].name) for t in tasks}
     pair_tasks = [(s, m, b) for s, m, b in tasks
                   if m.name == PAIRED[1] and (s.name, PAIRED[0]) in names]
@@ -308,6 +375,8 @@ def run_bench(mode: str = "quick", cache_dir: Optional[str] = None, scene_names=
     def describe(cell):
         if cell.kind == ex.REFERENCE:
             bar.set_description("reference %s" % cell.scene.name)
+        elif cell.kind == ex.FULL_REFERENCE:
+            bar.set_description("full reference %s" % cell.scene.name)
         elif cell.kind == ex.PAIR:
             bar.set_description("%s %s/%s interleaved spp=%s"
                                 % ((cell.scene.name,) + PAIRED + (cell.budget,)))
@@ -325,9 +394,12 @@ def run_bench(mode: str = "quick", cache_dir: Optional[str] = None, scene_names=
     finally:
         bar.close()
     refs, references, rows, pairs = {}, {}, [], []
+    refs_full, references_full = {}, {}
     for cell, r in zip(cells, out):
         if cell.kind == ex.REFERENCE:
             refs[cell.scene.name], references[cell.scene.name] = r["image"], r["info"]
+        elif cell.kind == ex.FULL_REFERENCE:
+            refs_full[cell.scene.name], references_full[cell.scene.name] = r["image"], r["info"]
         elif cell.kind == ex.MEASURE:
             rows.append(r)
         else:
@@ -346,12 +418,14 @@ def run_bench(mode: str = "quick", cache_dir: Optional[str] = None, scene_names=
         "methods": {m.name: {"family": m.family, "knob": m.knob, "description": m.description,
                              "requires": list(m.requires)} for m in METHODS.values()},
         "missing": missing,
-        "scenes": {s.name: {"description": s.description, "families": list(s.families),
-                            "group": s.group, "param": list(s.param) if s.param else None}
+        "scenes": {s.name: {"description": s.description, "families": list(scene_families(s)),
+                            "group": s.group, "param": list(s.param) if s.param else None,
+                            "full_reference": "own" if s.name not in references_full
+                            else "max_depth %d" % full_depth(s)}
                    for s in scenes},
     }
     return {"meta": meta, "rows": rows, "references": references, "images": refs,
-            "pairs": pairs}
+            "references_full": references_full, "images_full": refs_full, "pairs": pairs}
 
 
 def write_results(results: dict, out_dir: str) -> Dict[str, str]:
@@ -366,11 +440,34 @@ def write_results(results: dict, out_dir: str) -> Dict[str, str]:
             w.writerow({k: ("%.6g" % v if isinstance(v, float) else v) for k, v in row.items()})
     json_path = os.path.join(out_dir, "results.json")
     with open(json_path, "w") as f:
-        json.dump({k: results.get(k) for k in ("meta", "rows", "references", "pairs")}, f,
-                  indent=1)
+        json.dump({k: results.get(k) for k in ("meta", "rows", "references",
+                                                 "references_full", "pairs")}, f, indent=1)
     return {"csv": csv_path, "json": json_path}
 
 
-def read_results(out_dir: str) -> dict:
+def _number(text: str):
+    """A results.csv cell as a number: int when it is one, else float
+    ("" -> NaN: a column an older run did not write)."""
+    if text is None or text == "":
+        return float("nan")
+    try:
+        return int(text)
+    except ValueError:
+        return float(text)
+
+
+def read_results(path: str) -> List[dict]:
+    """The rows of a ``results.csv`` (``path``: the file or the folder
+    holding it), numbers as numbers (:data:`TEXT_COLUMNS` stay text): what
+    the report's tables are computed from."""
+    if os.path.isdir(path):
+        path = os.path.join(path, "results.csv")
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    return [{k: (v if k in TEXT_COLUMNS else _number(v)) for k, v in r.items()} for r in rows]
+
+
+def read_results_json(out_dir: str) -> dict:
+    """``results.json`` of ``out_dir``: rows, run metadata and references."""
     with open(os.path.join(out_dir, "results.json")) as f:
         return json.load(f)

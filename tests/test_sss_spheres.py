@@ -192,6 +192,46 @@ def test_error_is_the_measured_one(measured, size, method):
     assert abs(e_shape - want_shape) < tol_shape, (size, method, e_shape, want_shape, tol_shape)
 
 
+# ------------------------------------------------------ the scene in scenes/ ---
+
+@pytest.mark.parametrize("sss", ["none", "screen_space", "preintegrated"])
+def test_subsurface_scene_renders_with_each_sss(sss):
+    """scenes.subsurface under deferred with each ``sss``: finite, >= 0, the
+    film's shape; where the real-time methods differ from
+    none, they differ on the subsurface objects only (the floor is
+    lambert: screen_space blurs nothing else, preintegrated changes no
+    other material)."""
+    import mitsuba as mi
+    import scenes
+    from scenes.make_subsurface_figure import object_mask
+    d = scenes.subsurface(res=(32, 16), spp=1)
+    imgs = {}
+    for s in ("none", sss):
+        d["integrator"] = {"type": "deferred", "sss": s}
+        imgs[s] = np.array(mi.render(mi.load_dict(d), seed=0), dtype=np.float64)
+    img = imgs[sss]
+    assert img.shape == (16, 32, 3) and np.all(np.isfinite(img)) and img.min() >= 0
+    assert img.max() > 0
+    diff = np.abs(img - imgs["none"]).max(axis=2)
+    mask = object_mask(mi.load_dict(d))
+    if sss != "none":
+        assert diff[mask].max() > 1e-3                     # the method does something
+    # off the objects, 3 pixels away from them in x and y (the film's
+    # default gaussian filter reaches 2 pixels; the mask is of pixel
+    # centres, an object may cover part of a pixel beside it)
+    near = mask.copy()
+    for _ in range(3):
+        for ax in (0, 1):
+            near = near | np.roll(near, 1, ax) | np.roll(near, -1, ax)
+    assert diff[~near].max() < 1e-5
+
+
+def test_subsurface_scene_bad_method():
+    import scenes
+    with pytest.raises(ValueError, match="'method' = 'dipole'.*random_walk, burley"):
+        scenes.subsurface(method="dipole")
+
+
 if __name__ == "__main__":
     sys.path.insert(0, __import__("os").path.dirname(__import__("os").path.dirname(
         __import__("os").path.abspath(__file__))))

@@ -362,11 +362,12 @@ def fresnel_unpolarised(mu, n):
     return 0.5 * (rs * rs + rp * rp)
 
 
-def _burley_slab(albedo, mu, mfp=(1.0, 0.5, 2.0), size=40.0, thickness=None, ior=1.0, res=6):
+def _burley_slab(albedo, mu, mfp=(1.0, 0.5, 2.0), size=40.0, thickness=None, ior=1.0, res=6,
+                 roughness=0.0):
     """A Burley slab (a cube 40 wide: the probe sphere, 26.7 d <= 26 here,
     never reaches a side face; ``thickness``: its height, else 2 size) seen
-    at incidence mu under a uniform sky of radiance 1; ``ior`` > 1: a smooth
-    dielectric boundary."""
+    at incidence mu under a uniform sky of radiance 1; ``ior`` > 1: a
+    dielectric boundary, smooth or of ``roughness``."""
     half = size if thickness is None else thickness / 2
     sin = np.sqrt(1 - mu * mu)
     up = [0, 0, -1] if mu == 1.0 else [0, 1, 0]
@@ -378,7 +379,7 @@ def _burley_slab(albedo, mu, mfp=(1.0, 0.5, 2.0), size=40.0, thickness=None, ior
                    @ mi.ScalarTransform4f().scale([0.5, 0.5, 1])},
         "env": {"type": "constant", "radiance": {"type": "rgb", "value": 1.0}},
         "slab": {"type": "cube", "to_world": mi.ScalarTransform4f().scale([size, half, size]),
-                 "bsdf": subsurface(albedo=albedo, mfp=list(mfp), ior=ior, roughness=0.0,
+                 "bsdf": subsurface(albedo=albedo, mfp=list(mfp), ior=ior, roughness=roughness,
                                     method="burley")}})
 
 
@@ -409,6 +410,53 @@ def test_burley_slab_reflectance_is_albedo(albedo, mu, thickness, ior):
     if ior != 1.0:
         F = fresnel_unpolarised(mu, ior)
         expect = F + (1 - F) * expect
+    assert np.isfinite(ims).all()
+    assert np.all(np.abs(m.mean(0) - expect) < Z_MAX * se + sss.PROBE_TAIL), (m.mean(0), se,
+                                                                              expect)
+    assert np.all(Z_MAX * se < 0.02 * expect)                      # resolves a 2 % error
+
+
+def rough_dielectric_albedos(mu, ior, alpha, n=1 << 22):
+    """(R, T) of Mitsuba's ``roughdielectric`` (GGX) lit from outside at
+    incidence mu: the reflected and the transmitted energy (the sample
+    weights of each kind, the transmitted ones times eta^2, which undoes
+    the radiance scaling 1/eta^2 of the refraction), by its own sample()
+    with n stratified samples.  R + T < 1: the single-scattering microfacet
+    model loses the energy of masked paths."""
+    bsdf = mi.load_dict({"type": "roughdielectric", "distribution": "ggx", "alpha": alpha,
+                         "int_ior": ior, "ext_ior": 1.0})
+    si = dr.zeros(mi.SurfaceInteraction3f)
+    si.wi = mi.Vector3f(float(np.sqrt(1 - mu * mu)), 0.0, float(mu))
+    k = int(np.sqrt(n))
+    u = (np.arange(k) + 0.5) / k
+    ux, uy = [a.ravel() for a in np.meshgrid(u, u)]
+    u1 = np.random.default_rng(5).random(ux.size)
+    bs, w = bsdf.sample(mi.BSDFContext(), si, mi.Float(u1), mi.Point2f(ux, uy))
+    w = np.array(w)[0]
+    w = np.where(np.isfinite(w), w, 0.0)
+    refl = np.array(mi.Frame3f.cos_theta(bs.wo)) > 0
+    eta = np.array(bs.eta)
+    return float(np.sum(w * refl) / ux.size), float(np.sum(w * eta * eta * ~refl) / ux.size)
+
+
+@pytest.mark.parametrize("albedo,mu,roughness", [(0.6, 1.0, 0.5), (0.8, 0.4, 0.3)])
+def test_burley_slab_rough_boundary(albedo, mu, roughness):
+    """Burley behind a rough dielectric boundary (ior 1.4, GGX alpha =
+    roughness^2), a thick flat slab under a uniform sky: the boundary's
+    reflection albedo R(mu) plus what it transmits, T(mu), times A (the
+    model's documented exit: the profile integrates to A over the plane,
+    the exit lobe (1 - F(mu_o)) mu_o / (pi (1 - F_avg)) to 1 under the sky);
+    R and T from Mitsuba's roughdielectric sample() (an independent
+    implementation of the same boundary)."""
+    mfp = np.array([1.0, 0.5, 2.0])
+    ims = renders(_burley_slab([albedo] * 3, mu, mfp, ior=1.4, roughness=roughness), 1024,
+                  range(8))
+    m = ims.mean(axis=(1, 2))                                       # (K, 3)
+    se = m.std(axis=0, ddof=1) / np.sqrt(len(m))
+    R, T = rough_dielectric_albedos(mu, 1.4, roughness ** 2)
+    expect = (R + T * albedo) * np.ones(3)
+    print("burley rough slab: %s vs %.4f (R %.4f, T %.4f, se %s)" % (m.mean(0), expect[0], R, T,
+                                                                     se))
     assert np.isfinite(ims).all()
     assert np.all(np.abs(m.mean(0) - expect) < Z_MAX * se + sss.PROBE_TAIL), (m.mean(0), se,
                                                                               expect)
@@ -593,22 +641,34 @@ def test_albedo_gradient_zero_at_white_walk():
 #: profile misses.
 BURLEY_MODEL_ERROR = {0.1: (-0.057, -0.050, -0.020), 1.0: (-0.337, -0.417, -0.498)}
 
+#: ... and behind a rough boundary (ior 1.4, roughness 0.3, GGX alpha 0.09;
+#: same scene, standard error 0.5-0.7 %): at mfp 0.1 Burley is too bright
+#: (+11, +32, +60 %: the profile returns albedo A through the boundary's
+#: transmission, where the walk loses light to internal reflection, more so
+#: at low albedo, whose light leaves after few scattering events near the
+#: entry); at mfp 1 too dark (-28, -34, -39 %: light through the sphere).
+BURLEY_MODEL_ERROR_ROUGH = {0.1: (0.108, 0.317, 0.605), 1.0: (-0.277, -0.341, -0.390)}
 
-@pytest.mark.parametrize("mfp", sorted(BURLEY_MODEL_ERROR))
-def test_burley_model_error_against_walk(mfp):
-    """Burley vs the random walk (the ground truth) on a sphere: the
-    relative error, printed, is the measured one within 4 standard errors
-    plus 1 % (so a change of the model or of the walk shows)."""
+
+@pytest.mark.parametrize("mfp,ior", [(m, 1.0) for m in sorted(BURLEY_MODEL_ERROR)]
+                         + [pytest.param(0.1, 1.4, marks=pytest.mark.slow), (1.0, 1.4)])
+def test_burley_model_error_against_walk(mfp, ior):
+    """Burley vs the random walk (the ground truth) on a sphere, index
+    matched and behind a rough boundary: the relative error, printed, is
+    the measured one within 4 standard errors plus 1 % (so a change of the
+    model or of the walk shows)."""
     res = 16
     mask = disc_mask(res)
     means = {}
+    table = BURLEY_MODEL_ERROR if ior == 1.0 else BURLEY_MODEL_ERROR_ROUGH
     for m in ("random_walk", "burley"):
         sc = sphere_scene({"type": "path_ref"}, subsurface(albedo=[0.8, 0.6, 0.4], mfp=mfp,
-                                                           ior=1.0, method=m),
+                                                           ior=ior, roughness=0.3, method=m),
                           res=res, emitter=sky())
         means[m] = renders(sc, 512, range(20, 24))[:, mask].mean(axis=1)
     a, b = means["random_walk"], means["burley"]
     rel = b.mean(0) / a.mean(0) - 1
     se = np.hypot(a.std(0, ddof=1) / 2 / a.mean(0), b.std(0, ddof=1) / 2 / b.mean(0))
-    print("burley model error, mfp %g: %s (se %s)" % (mfp, np.round(rel, 3), np.round(se, 3)))
-    assert np.all(np.abs(rel - BURLEY_MODEL_ERROR[mfp]) < Z_MAX * se + 0.01), (rel, se)
+    print("burley model error, mfp %g, ior %g: %s (se %s)" % (mfp, ior, np.round(rel, 3),
+                                                             np.round(se, 3)))
+    assert np.all(np.abs(rel - table[mfp]) < Z_MAX * se + 0.01), (rel, se)

@@ -247,6 +247,7 @@ if __name__ == "__main__":
         print("    %r: {%s}," % (size, ", ".join('"%s": (%.4f, %.4f)' % (m, *row[m][:2])
                                            for m in METHODS)))
     print("}")
-    print("noise: " + "; ".join("%g: ref se %.4f noise %.4f, burley se %.4f noise %.4f"
-                                % (s, *row["ref"][:2], *row["burley"][2:4]) for s, row in r.items()))
+    print("noise: " + "; ".join(
+        "%g: ref se %.4f noise %.4f, burley se %.4f noise %.4f"
+        % (s, *row["ref"][:2], *row["burley"][2:4]) for s, row in r.items()))
     print("seconds: %.1f" % (time.perf_counter() - t0))

@@ -113,6 +113,23 @@ def test_walk_nee_matches_volpath(case):
     assert fig["rel_se"] * Z_MAX < 0.03                 # resolves a 3 % error
 
 
+@pytest.mark.slow
+def test_walk_rough_boundary_point_light_matches_volpath():
+    """A rough boundary (ior 1.4, roughness 0.7): no emitter sampling at
+    medium vertices (the shadow segment would refract); the point light is
+    sampled at the exit vertex through the boundary's glossy transmission
+    (path_ref's ordinary surface emitter sampling, as volpath's), and the
+    two agree.  (Roughness 0.3 agrees too, but both estimators are then
+    heavy-tailed: 15 % per 128-spp render.)"""
+    kw = dict(albedo=0.8, mfp=0.5, ior=1.4, roughness=0.7, g=0.0)
+    ours, ref = _pair(SPHERE, kw, [_point("point_light")], [_point("point")])
+    a = renders(ours, 1024, range(6))
+    b = renders(ref, 1024, range(100, 106))
+    fig = agree(a, b, "rough boundary, point light")
+    print("\n rough point", {k: round(float(v), 4) for k, v in fig.items()})
+    assert fig["rel_se"] * Z_MAX < 0.05                 # resolves a 5 % error
+
+
 def _thin_slab(albedo, tau, g, mu0, res=8):
     """A 40 x 40 slab of optical thickness tau (mfp 1), top face at z = 0,
     seen straight down by an orthographic camera (mu = 1) over its centre,

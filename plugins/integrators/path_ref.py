@@ -65,7 +65,10 @@ boundary BSDF (ordinary surface NEE, MIS with its glossy transmission); a
 smooth dielectric boundary gets no delta light (as in volpath).  Measured
 (64 x 64, 64 spp, unit sphere, mfp 0.3): the index-matched walk costs 2.4x
 under a sky and 1.7x under a point light what it cost without (two more
-rays per scattering vertex), ior 1.4 1.0x.  The kernel has none of this in
+rays per scattering vertex), ior 1.4 1.0x; per unit time it is 2.2x as
+efficient (1 / (variance x time)) under the sky with a sun of
+tests/test_subsurface.sky(), but 15x less under a constant sky, where a
+grey walk without it was nearly noise-free (every escape weighs 1).  The kernel has none of this in
 scenes without a subsurface shape (the image is bit-identical).
 With ``method = burley`` the walk is replaced by the Christensen-Burley
 normalized diffusion profile (Christensen & Burley 2015) sampled by probe

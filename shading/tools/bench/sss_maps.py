@@ -53,7 +53,7 @@ WALK_SPP = {"full": 1024, "quick": 512, "tiny": 256}
 POOL = {"full": 4, "quick": 3, "tiny": 4}
 #: Camera rays per pixel of the deferred methods (as the bench's).
 DEFERRED_SPP = 4
-#: The boundary and the light.  Roughness 1, not the bench scenes' 0.3: the
+#: The boundary (as the bench scenes') and the light.  Roughness 1: the
 #: directional light reaches the walk only by next-event estimation through
 #: the rough boundary from inside, whose lobe at roughness 0.3 (alpha 0.09)
 #: peaks ~100x its mean; measured walk noise (shape, 16 px, 256 spp, 4 x 4

@@ -3,9 +3,15 @@ into :data:`shading.tools.bench.scenes.SCENES` on import (the last line of
 scenes.py imports this module).
 
 Every subsurface material is the ``subsurface`` BSDF at boundary ior 1.4,
-roughness 0.3 (a delta light reaches the walk only by next-event estimation
+roughness 1 (a delta light reaches the walk only by next-event estimation
 at a rough boundary; path_ref has no emitter sampling at medium vertices,
 so an index-matched ior-1 boundary would leave directional light unseen).
+Roughness 1 rather than 0.3: that estimate evaluates the boundary's
+transmission lobe from inside toward the light, which at roughness 0.3
+(alpha 0.09) is spiky.  Measured on sss_sphere (48 x 36, two 256-spp
+renders): per-image relMSE between the renders 0.258 at roughness 0.3,
+0.057 at 1 (rel. L1 0.54 vs 0.21), at half the time; at 0.3 the 2048-spp
+quick reference was visibly grainy.
 The reference is path_ref's random walk (the scene's own ``method``) at
 the scene's ``max_depth`` (SSS_MAX_DEPTH: scattering events inside do not
 count, boundary hits from inside do: ~60 % of the light meeting the ior-1.4
@@ -34,13 +40,12 @@ SSS_MAX_DEPTH = 32
 
 #: Bench sizes: full ~160 x 120, quick 96 x 72, tiny 24 x 18 (the test suite).
 #: Reference spp above the other families': the walk under a directional
-#: light is noisy (next-event estimation through the roughness-0.3 boundary
-#: from inside; see shading.tools.bench.sss_maps.ROUGHNESS).
+#: light is noisy (next-event estimation through the boundary from inside).
 SSS_RES = {"full": Resolution(160, 120, 4096), "quick": Resolution(96, 72, 2048),
            "tiny": Resolution(24, 18, 32)}
 
-#: The boundary of every subsurface material here.
-IOR, ROUGHNESS = 1.4, 0.3
+#: The boundary of every subsurface material here (see the module notes).
+IOR, ROUGHNESS = 1.4, 1.0
 
 
 def subsurface(albedo, mfp, method="random_walk") -> dict:

@@ -69,9 +69,9 @@ def _spot(kind):
                                                            up=[0, 1, 0])}, **cone)
 
 
-def _area():
+def _area(kind="area"):
     """A 0.8 x 0.8 square light above-left of the sphere, facing it."""
-    return {"type": "rectangle", "emitter": {"type": "area",
+    return {"type": "rectangle", "emitter": {"type": kind,
                                              "radiance": {"type": "rgb", "value": 8.0}},
             "to_world": mi.ScalarTransform4f().look_at(origin=[-1.2, 1.6, 1.0], target=[0, 0, 0],
                                                       up=[0, 1, 0])
@@ -93,7 +93,8 @@ CASES = {
                   [_spot("spot_light")], [_spot("spot")]),
     # MIS with a non-delta emitter found by both strategies (environment
     # maps: test_subsurface.test_walk_matches_volpath[index_matched_hg])
-    "sphere_area": (SPHERE, dict(albedo=0.7, mfp=0.5, ior=1.0, g=0.6), [_area()], [_area()]),
+    "sphere_area": (SPHERE, dict(albedo=0.7, mfp=0.5, ior=1.0, g=0.6), [_area("area_light")],
+                    [_area()]),
 }
 
 

@@ -259,3 +259,19 @@ def test_walk_nee_gradients():
     total = np.array(mi.render(sc, spp=64, seed=7)).sum(axis=(0, 1))
     print("intensity gradient", gi, "sum / I", total / 12.0)
     assert np.allclose(gi, total / 12.0, rtol=1e-4), (gi, total / 12.0)
+
+
+def test_smooth_boundary_delta_light_is_black():
+    """A smooth dielectric boundary (ior 1.4, roughness 0) under a point
+    light: no path reaches the light (every exit is a delta refraction, and
+    emitter sampling at medium vertices needs a null boundary), so the
+    image is exactly 0, as volpath's (documented, not a defect: a delta
+    light seen through a delta interface has no density)."""
+    kw = dict(albedo=0.8, mfp=0.3, ior=1.4, roughness=0.0)
+    ours = _scene({"type": "path_ref"}, dict(SPHERE, bsdf=subsurface(**kw)), [_point("point")],
+                  res=8)
+    ref = _scene({"type": "volpath", "max_depth": -1},
+                 dict(SPHERE, bsdf={"type": "dielectric", "int_ior": 1.4, "ext_ior": 1.0},
+                      interior=volpath_medium(**kw)[1]), [_point("point")], res=8)
+    assert np.array(mi.render(ours, spp=16)).max() == 0.0
+    assert np.array(mi.render(ref, spp=16)).max() == 0.0

@@ -8,8 +8,10 @@ The plugin itself is the *boundary*: sample/eval/pdf are those of Mitsuba's
 ext_ior = 1.  The medium inside is what ``path_ref`` adds: where a path
 refracts into the shape it performs a volumetric random walk (or, with
 ``method = burley``, samples the Christensen-Burley diffusion profile with
-probe rays) and leaves through the boundary elsewhere.  Other integrators
-see the boundary only (a glass).
+probe rays) and leaves through the boundary elsewhere; behind a ``null``
+boundary (ior 1) the walk samples emitters at its scattering vertices, as
+Mitsuba's ``volpath`` (see path_ref).  Other integrators see the boundary
+only (a glass).
 
 Parameters
 

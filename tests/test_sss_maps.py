@@ -62,6 +62,18 @@ def test_burley_improves_as_the_sphere_grows_in_mfp(maps):
     assert e[-1] < e[0] - 0.03, e
 
 
+def test_light_ratios_have_the_known_signs(maps):
+    """Burley keeps albedo A behind the Fresnel boundary where the walk loses
+    light to internal reflection (path_ref's docstring: brighter at ior
+    1.4), and the Lambert stand-in of deferred has no boundary loss at all
+    (tests/test_deferred_sss.py: ~3x the walk).  Measured (tiny): Burley
+    1.75, 2.23; none 4.58, 2.98 (the walk's noise moves a ratio by ~0.1)."""
+    m = maps["sphere"]
+    assert np.all(m["burley"]["ratio"] > 1.4), m["burley"]["ratio"]
+    assert np.all(m["none"]["ratio"] > 2.5), m["none"]["ratio"]
+    assert np.all(m["none"]["ratio"] > m["burley"]["ratio"] + 0.5)
+
+
 def test_real_time_methods_tend_to_none_as_mfp_vanishes(maps):
     """Deterministic (deferred, the same camera rays): rel. L1 to none at
     radius 16 mfp below a quarter of that at 1 mfp, and small."""

@@ -23,7 +23,7 @@ from test_subsurface import (Z_MAX, _film, agree, disc_mask, renders, subsurface
                                    volpath_medium)
 
 
-def _scene(integrator, obj, emitters, res=16, origin=(0, 0, 4), fov=34):
+def _scene(integrator, obj, emitters, res=16, origin=(0, 0, 4), fov=34, extra=None):
     d = {"type": "scene", "integrator": integrator,
          "sensor": {"type": "perspective", "fov": fov, "film": _film(res),
                     "sampler": {"type": "independent"},
@@ -32,16 +32,17 @@ def _scene(integrator, obj, emitters, res=16, origin=(0, 0, 4), fov=34):
          "obj": obj}
     for i, e in enumerate(emitters):
         d["light%d" % i] = e
+    d.update(extra or {})
     return mi.load_dict(d)
 
 
-def _pair(shape, kw, ours_emitters, ref_emitters, res=16):
+def _pair(shape, kw, ours_emitters, ref_emitters, res=16, extra=None):
     """(path_ref scene, volpath scene): the same shape holding the medium."""
     bsdf, medium = volpath_medium(**kw)
     ours = dict(shape, bsdf=subsurface(**kw))
     ref = dict(shape, bsdf=bsdf, interior=medium)
-    return (_scene({"type": "path_ref"}, ours, ours_emitters, res),
-            _scene({"type": "volpath", "max_depth": -1}, ref, ref_emitters, res))
+    return (_scene({"type": "path_ref"}, ours, ours_emitters, res, extra=extra),
+            _scene({"type": "volpath", "max_depth": -1}, ref, ref_emitters, res, extra=extra))
 
 
 SPHERE = {"type": "sphere", "radius": 1.0}
@@ -112,6 +113,24 @@ def test_walk_nee_matches_volpath(case):
     print("\n", case, {k: round(float(v), 4) for k, v in fig.items()})
     assert fig["mean_b"] > 1e-3
     assert fig["rel_se"] * Z_MAX < 0.03                 # resolves a 3 % error
+
+
+def test_walk_nee_occluder_matches_volpath():
+    """An opaque black sphere between the point light and the medium casts
+    a shadow onto it (the shadow segment leaves through the medium's own
+    boundary, which must not block it, then meets the occluder, which
+    must): path_ref and volpath agree, and the occluder removes light."""
+    kw = dict(albedo=0.8, mfp=0.3, ior=1.0, g=0.0)
+    blocker = {"blocker": {"type": "sphere", "radius": 0.35, "center": [0.75, 1.0, 1.25],
+                           "bsdf": {"type": "diffuse", "reflectance": {"type": "rgb",
+                                                                       "value": 0.0}}}}
+    ours, ref = _pair(SPHERE, kw, [_point("point_light")], [_point("point")], extra=blocker)
+    a = renders(ours, 128, range(6))
+    b = renders(ref, 128, range(100, 106))
+    fig = agree(a, b, "occluder")
+    print("\n occluder", {k: round(float(v), 4) for k, v in fig.items()})
+    assert fig["rel_se"] * Z_MAX < 0.03
+    assert fig["mean_a"] < 0.9 * 0.0677                 # sphere_point without it: 0.0677
 
 
 @pytest.mark.slow

@@ -49,7 +49,7 @@ RATIOS = {"full": (0.5, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0), "quick": (0.5, 2.0, 8.0
 ALBEDOS = {"full": (0.2, 0.5, 0.8, 0.95), "quick": (0.2, 0.6, 0.95), "tiny": (0.8,)}
 #: Image side (pixels), walk samples per pixel (two halves), pooling block.
 IMAGE = {"full": 32, "quick": 24, "tiny": 16}
-WALK_SPP = {"full": 1024, "quick": 512, "tiny": 256}
+WALK_SPP = {"full": 2048, "quick": 512, "tiny": 256}
 POOL = {"full": 4, "quick": 3, "tiny": 4}
 #: Camera rays per pixel of the deferred methods (as the bench's).
 DEFERRED_SPP = 4
@@ -66,6 +66,8 @@ MAX_DEPTH = 32
 SEED = 0
 
 METHODS = ("burley", "screen_space", "preintegrated", "none")
+#: Colour range of the light-ratio panel, log2 units (1/8x .. 8x).
+RATIO_LOG2_RANGE = 3.0
 
 
 def _mi():
@@ -176,13 +178,14 @@ def heatmap_sss(m: dict, method: str, path: str) -> str:
     R, A = len(m["ratios"]), len(m["albedos"])
     fig, axes = plt.subplots(1, 2, figsize=(2 * (0.55 * R + 2.2), 0.35 * A + 1.7), dpi=DPI)
     panels = (("shape", "shape: rel. L1 after scaling to the walk (log10 colour)"),
-              ("ratio", "light: sum / walk's sum"))
+              ("ratio", "light: sum / walk's sum (log2 colour, white = 1)"))
     for ax, (key, title) in zip(axes, panels):
         g = np.asarray(m[method][key])
-        shown = np.log10(np.maximum(g, 1e-3)) if key == "shape" else g
+        shown = np.log10(np.maximum(g, 1e-3)) if key == "shape" else \
+            np.log2(np.maximum(g, 1e-3))
         im = ax.imshow(shown, cmap="magma" if key == "shape" else "RdBu_r", aspect="auto",
                        origin="lower", **({} if key == "shape" else
-                                          {"vmin": 0.0, "vmax": 2.0}))
+                                          {"vmin": -RATIO_LOG2_RANGE, "vmax": RATIO_LOG2_RANGE}))
         for (i, j), v in np.ndenumerate(g):
             label = "%.3f" % v
             if key == "shape":

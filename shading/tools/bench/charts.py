@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import os
 from collections import defaultdict
-from typing import Dict, Iterable, List, Sequence
+from typing import Dict, Iterable, List, Optional, Sequence
 
 import numpy as np
 
@@ -143,7 +143,7 @@ def family_chart(rows: List[dict], family: str, path: str, metric: str = "relmse
     return plots.save(fig, path, DPI)
 
 
-def whole_frame_chart(rows: List[dict], path: str, family: str = None) -> str:
+def whole_frame_chart(rows: List[dict], path: str, family: Optional[str] = None) -> str:
     """The whole-frame configurations: one row of panels per scene, relMSE
     and FLIP against the full reference over warm time, budgets labelled,
     each panel with the Pareto front of all configurations."""

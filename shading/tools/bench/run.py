@@ -51,7 +51,7 @@ from . import metrics
 from .registry import METHODS, Method, material_dict, material_error, registered_plugins, \
     unavailable, with_integrator, with_subject
 from .scenes import BenchScene, scenes_for
-from . import whole_frame  # noqa: E402 -- registers the whole-frame family
+from . import whole_frame  # registers the whole-frame family
 
 #: FLIP (flip-evaluator) runs on OpenMP, whose threads spin after each call
 #: by default and then fight Dr.Jit's for the cores: measured on 2 cores, a

@@ -27,6 +27,14 @@ referenced by the shapes) that the material methods swap, and an artist-level
 - ``frequency_point``: ``scenes.lights_showcase``'s two spheres alone: the
   shading-frequency family (its methods tessellate the spheres; the
   reference keeps them analytic, so the error is geometric plus shading).
+- ``sss_sphere``, ``sss_slab``, ``sss_steps`` (:mod:`.sss_scenes`): a
+  subsurface sphere, a back-lit thin slab and a sphere in front of a box:
+  the subsurface family, against the random walk.
+
+Sizes: the 'full' run renders about 256² pixels or more per scene (fixed
+per-launch costs then no longer dominate the timings); 'quick' and 'tiny'
+stay small.  The whole-frame family (:mod:`.whole_frame`) runs on
+``area_rectangle`` and ``ao_sky``.
 """
 from __future__ import annotations
 
@@ -119,9 +127,9 @@ def metal_sphere(width: int, height: int, roughness: float = 0.5) -> dict:
     }
 
 
-_CORNELL_RES = {"full": Resolution(96, 96, 2048), "quick": Resolution(64, 64, 1024),
+_CORNELL_RES = {"full": Resolution(256, 256, 2048), "quick": Resolution(64, 64, 1024),
                 "tiny": Resolution(16, 16, 64)}
-_METAL_RES = {"full": Resolution(64, 64, 2048), "quick": Resolution(48, 48, 1024),
+_METAL_RES = {"full": Resolution(256, 256, 2048), "quick": Resolution(48, 48, 1024),
               "tiny": Resolution(12, 12, 64)}
 
 
@@ -156,7 +164,7 @@ def ibl_grid(width: int, height: int, envmap: Optional[str] = None) -> dict:
     return _set_film(scenes.ibl_grid(res=(width, height), max_depth=2, **kw), width, height)
 
 
-_IBL_RES = {"full": Resolution(160, 70, 1024), "quick": Resolution(96, 42, 512),
+_IBL_RES = {"full": Resolution(388, 170, 1024), "quick": Resolution(96, 42, 512),
             "tiny": Resolution(24, 12, 32)}
 
 
@@ -175,7 +183,7 @@ SCENES["ibl_sun"] = _ibl("ibl_sun", "SUN_EXR", "scenes.ibl_grid under the high-c
                          "reference path_ref max_depth 2")
 
 
-_AREA_RES = {"full": Resolution(160, 90, 1024), "quick": Resolution(96, 54, 256),
+_AREA_RES = {"full": Resolution(344, 194, 1024), "quick": Resolution(96, 54, 256),
              "tiny": Resolution(24, 14, 32)}
 
 
@@ -199,7 +207,7 @@ for _shape in ("rectangle", "disk", "sphere"):
                     "roughness 0.05-1); reference path_ref max_depth 2" % _shape)
 
 
-_SMALL_RES = {"full": Resolution(160, 120, 1024), "quick": Resolution(96, 72, 256),
+_SMALL_RES = {"full": Resolution(296, 222, 1024), "quick": Resolution(96, 72, 256),
               "tiny": Resolution(24, 18, 32)}
 
 

@@ -30,7 +30,8 @@ def small_search(monkeypatch):
     from shading.tools import recommend as rec
     monkeypatch.setattr(rec, "DEFERRED_SPP", (1, 2))
     monkeypatch.setattr(rec, "MAX_PATH_SPP", 8)
-    monkeypatch.setattr(rec, "BUILTIN_FRONTS", {p: f[:2] for p, f in rec.BUILTIN_FRONTS.items()})
+    monkeypatch.setattr(rec, "BUILTIN_FRONTS", {p: f if p == "sss" else f[:2]
+                                                for p, f in rec.BUILTIN_FRONTS.items()})
 TOL = 0.08  # FLIP: deferred sh + split_sum reach it at 4-8 spp, 4-5x faster than path_ref
 
 
@@ -189,7 +190,22 @@ def test_json_keys_and_integrator_loads(mi, env_result):
         assert sum(x["meets"] for x in path) <= 1
     # the rough metal's multiscatter was measured on and off
     assert {x["multiscatter"] for x in c} == {"on", "off"}
-    assert [m["material"] for m in saved["materials"]] == ["metal.bsdf"]
+    ms_notes = [m for m in saved["materials"] if m["feature"] == "multiscatter"]
+    assert [m["material"] for m in ms_notes] == ["metal.bsdf"]
+    # deferred chosen: each material gets an environment note, its error
+    # that of its own mask, its verdict that of its figures
+    env = {m["material"]: m for m in saved["materials"] if m["feature"] == "environment"}
+    assert set(env) == {"metal", "plastic"}
+    masks = {m["material"]: m["flip"] for m in saved["material_masks"]}
+    for name, n in env.items():
+        assert n["error_chosen"] == masks[name]
+        approx, exact = n["error_chosen"], n["error_switched"]
+        if n["chosen"].startswith("Monte Carlo"):
+            approx, exact = exact, approx
+        assert n["needs_exact"] == (approx > TOL and exact < approx * (1 - rec.MIN_GAIN))
+    # no subsurface material, no sss part, no sss candidate
+    assert "sss" not in saved["parts"] and not any("sss" in x["label"] for x in c)
+    assert saved["reference"]["variant"] == "llvm_ad_rgb"
 
 
 def test_reference_is_cached(mi, env_result, tmp_path):
@@ -219,7 +235,12 @@ def test_indirect_scene_picks_path_ref(mi, tmp_path):
                             max_ref_spp=MAX_REF_SPP, progress=False, cache_dir=False,
                             bench_results=NO_BENCH)
     assert res["integrator"]["type"] == "path_ref"
-    assert set(res["parts"]) == {"area", "shadows"}
+    assert set(res["parts"]) == {"area", "shadows", "frequency"}
+    # the box is meshes: the shading frequency is a part, but flat and
+    # gouraud are dominated (simulated per pixel): only phong is tried
+    assert res["parts"]["frequency"]["options"] == [{"shading": "phong"}]
+    assert "dominated" in res["parts"]["frequency"]["source"]
+    assert not any("flat" in c["label"] or "gouraud" in c["label"] for c in res["candidates"])
     deferred = [c for c in res["candidates"] if c["integrator"]["type"] == "deferred"]
     assert deferred and not any(c["meets"] for c in deferred)
     assert res["flip"] <= 0.1
@@ -386,3 +407,147 @@ USER_XML = """<scene version="3.0.0">
     <emitter type="constant"><rgb name="radiance" value="0.7, 0.7, 0.7"/></emitter>
 </scene>
 """
+
+
+def test_reference_key_has_variant_and_code_version():
+    """The cache key changes with the Mitsuba variant and the code version
+    (and nothing else of these held equal)."""
+    from shading.tools import recommend as rec
+    args = ("builder:cornell_pbr", (32, 24), {"type": "path_ref", "max_depth": 8}, {0})
+    k = rec.reference_key(*args, "llvm_ad_rgb", "v1")
+    assert k == rec.reference_key(*args, "llvm_ad_rgb", "v1")
+    assert k != rec.reference_key(*args, "cuda_ad_rgb", "v1")
+    assert k != rec.reference_key(*args, "scalar_rgb", "v1")
+    assert k != rec.reference_key(*args, "llvm_ad_rgb", "v2")
+
+
+def two_metals_scene(mi, res=RES):
+    """A very rough near-white metal sphere (roughness 1: single-scattering
+    GGX loses ~40 % of its energy, which Kulla-Conty restores) beside a
+    smooth-ish one (roughness 0.25: ~2 %), under a constant environment."""
+    d = env_sphere_scene(mi)
+    d["sensor"]["film"]["width"], d["sensor"]["film"]["height"] = res
+    d["metal"]["bsdf"] = {"type": "pbr", "metallic": 1.0, "roughness": 1.0,
+                          "base_color": {"type": "rgb", "value": [0.95, 0.95, 0.95]}}
+    d["plastic"]["bsdf"] = {"type": "pbr", "metallic": 1.0, "roughness": 0.25,
+                            "base_color": {"type": "rgb", "value": [0.95, 0.95, 0.95]}}
+    return d
+
+
+class _NoBar:
+    def set_description(self, *a):
+        pass
+
+    def update(self, *a):
+        pass
+
+
+def test_material_notes_on_masks(mi):
+    """Chosen: deferred (sh + split-sum under a constant environment) with
+    multiscatter off against a path_ref reference with it on.  On the
+    rough sphere's pixels single scattering is far over the tolerance
+    (keep multiscatter), on the smoother one's it is within it; each
+    note's error is that of its own mask (the masks split the image)."""
+    from shading.tools import recommend as rec
+    src = rec.SceneSource(two_metals_scene(mi), RES)
+    assert [m.rough_metal for m in src.materials] == [True, True]
+    ref_scene = src.load({0, 1})
+    ref, _ = rec.load_reference(src, ref_scene, {"type": "path_ref", "max_depth": 2}, 256,
+                                {0, 1}, None)
+    # at 32x24 a sphere's pixels are half silhouette, where deferred's 4
+    # camera samples and the reference's 256 differ: FLIP ~0.12 on the
+    # smoother sphere with or without multiscatter; single scattering at
+    # roughness 1 measures ~0.67 (0.09 with Kulla-Conty).  A tolerance
+    # between the two tells them apart; the whole image's FLIP would give
+    # both spheres one verdict.
+    tol = 0.2
+    S = rec.Search(src, ref, "flip", tol, None, 0, _NoBar(), 2)
+    fronts = rec.part_fronts(["environment"], [], "flip")
+    config = {"environment": fronts["environment"]["options"][0], "spp": 4,
+              "multiscatter": "off"}
+    chosen = S.run(rec._deferred_label(config), rec._deferred_settings(config), 4, "off",
+                   set(), config)
+    notes, info = rec.material_notes(S, chosen, fronts)
+    ms = {n["material"]: n for n in notes if n["feature"] == "multiscatter"}
+    rough, smooth = ms["metal.bsdf"], ms["plastic.bsdf"]
+    figures = [(n["error_chosen"], n["error_switched"]) for n in (rough, smooth)]
+    assert rough["keep"] and rough["error_chosen"] > tol, figures
+    assert rough["error_switched"] < rough["error_chosen"] - 0.02, figures
+    assert not smooth["keep"] and smooth["error_chosen"] <= tol, figures
+    assert "needs it" in rough["text"] and "not needed" in smooth["text"]
+    # the masks: each sphere about a quarter of the frame, disjoint, left / right
+    w, mats = rec.material_masks(S.scene(set()))
+    m = {x["label"]: x["weight"] for x in mats}
+    assert set(m) == {"metal", "plastic"}
+    assert float(np.sum(m["metal"] * m["plastic"])) == 0.0
+    half = RES[0] // 2
+    assert m["metal"][:, :half].sum() > 0.95 * m["metal"].sum()
+    assert m["plastic"][:, half:].sum() > 0.95 * m["plastic"].sum()
+    # environment notes: split-sum within tolerance on the smoother sphere;
+    # on the rough one Monte Carlo does not help (the missing energy is the
+    # BSDF's): no material needs Monte Carlo
+    env = {n["material"]: n for n in notes if n["feature"] == "environment"}
+    assert not env["metal"]["needs_exact"] and not env["plastic"]["needs_exact"]
+    assert "within tolerance" in env["plastic"]["text"]
+    # two ms switches + one Monte Carlo environment render, none reused
+    assert info["renders"] == 3 and info["reused"] == 0
+
+
+def subsurface_scene(mi):
+    """A subsurface sphere on a Lambert floor under a point light (the
+    deferred subsurface hook's three methods all act under it)."""
+    T = mi.ScalarTransform4f
+    return {"type": "scene", "integrator": {"type": "path_ref", "max_depth": 4},
+            "sensor": {"type": "perspective", "fov": 35.0,
+                       "to_world": T().look_at(origin=[0, 1, 5], target=[0, 0, 0],
+                                               up=[0, 1, 0]),
+                       "film": {"type": "hdrfilm", "width": 8, "height": 6,
+                                "rfilter": {"type": "box"}}},
+            "wax": {"type": "sphere", "radius": 1.0,
+                    "bsdf": {"type": "subsurface",
+                             "albedo": {"type": "rgb", "value": [0.8, 0.5, 0.3]},
+                             "mfp": {"type": "rgb", "value": [0.3, 0.2, 0.1]}}},
+            "floor": {"type": "rectangle",
+                      "to_world": T().translate([0, -1, 0]) @ T().rotate([1, 0, 0], -90)
+                      @ T().scale(3),
+                      "bsdf": {"type": "lambert"}},
+            "lamp": {"type": "point_light", "position": [2.0, 3.0, 2.0], "intensity": 20.0}}
+
+
+def test_sss_candidates_only_with_subsurface(mi, small_search):
+    """A scene with a subsurface material varies deferred's sss (none,
+    preintegrated, screen_space: every one tried when none reaches the
+    tolerance) and runs a path_ref ladder with method burley; the
+    constant-environment scene (no subsurface material) has none of them
+    (test_json_keys_and_integrator_loads)."""
+    from shading.tools import recommend as rec
+    with pytest.raises(rec.RecommendError) as e:
+        shading.recommend(subsurface_scene(mi), relmse=1e-9, resolution=(8, 6), ref_spp=16,
+                          max_ref_spp=16, progress=False, cache_dir=False,
+                          feature_checks=False, bench_results=NO_BENCH)
+    res = e.value.result
+    assert "sss" in res["parts"] and res["scene_parts"]["subsurface_shapes"] == 1
+    labels = [c["label"] for c in res["candidates"]]
+    for method in ("none", "preintegrated", "screen_space"):
+        assert any("sss=%s " % method in x for x in labels if x.startswith("deferred")), method
+    assert any(x.startswith("path_ref") and x.endswith("sss=burley") for x in labels)
+    assert not any(c.get("error") for c in res["candidates"]), res["failed"]
+
+
+def test_user_xml_with_mitsuba_builtins(mi, small_search, tmp_path):
+    """tests/data/user_builtins.xml: Mitsuba's own diffuse, roughconductor,
+    roughplastic, point and area lights and path integrator.  The
+    recommendation is made (path_ref where deferred cannot model a light),
+    the reference follows the file's max_depth, and every visible material
+    is masked."""
+    path = os.path.join(os.path.dirname(__file__), "data", "user_builtins.xml")
+    res = shading.recommend(path, flip=0.3, resolution=(16, 12), ref_spp=64, max_ref_spp=64,
+                            progress=False, cache_dir=False, out=str(tmp_path),
+                            bench_results=NO_BENCH)
+    assert res["integrator"] is not None and res["flip"] <= 0.3
+    assert isinstance(mi.load_dict(dict(res["integrator"])), mi.Integrator)
+    assert res["reference"]["integrator"]["max_depth"] == 4
+    assert {m["material"] for m in res["material_masks"]} == {"floor_white", "gold_ball",
+                                                             "plastic_ball"}
+    for kind, error in res["failed"]:
+        assert "\n" not in error

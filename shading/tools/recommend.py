@@ -11,29 +11,48 @@ What it does, for one scene (a name of ``scenes``, an XML or glTF file, a
    complete material model we have; the bench's rough-metal group puts it
    within FLIP 0.02 of the random walk).  Cached by content under
    ``~/.cache/shading/recommend``: the scene's source (file bytes, dict or
-   builder name), the resolution, the spp, the integrator and the code
-   version of :func:`shading.tools.bench.run.code_version`.
+   builder name), the resolution, the spp, the integrator, the Mitsuba
+   variant and the code version of
+   :func:`shading.tools.bench.run.code_version` (:func:`reference_key`).
 2. **Parts.**  Only the parts the scene has are varied: the environment
    (``ibl_diffuse``/``ibl_specular`` and their knobs) and ambient occlusion
    where it has an environment emitter, ``area`` where it has area lights,
    ``shadows`` where it has any light that casts them, ``multiscatter``
-   where it has a ``pbr`` metal rougher than :data:`ROUGH_METAL_MIN`, and
+   where it has a ``pbr`` metal rougher than :data:`ROUGH_METAL_MIN`,
+   ``sss`` (none | preintegrated | screen_space) where it has a
+   ``subsurface`` material (identified as deferred does, by its attributes
+   sss_sigma_t and albedo), the shading frequency where it has meshes, and
    the camera spp of ``deferred``.  Per part only the options on their
    family's Pareto front (time against error) are tried: read from the
    bench's ``benchmarks/results.csv`` when it holds that family, else the
    built-in orderings of :data:`BUILTIN_FRONTS` (each with its reason).
-   Not varied: the shading frequency (``deferred`` simulates ``flat`` and
-   ``gouraud`` per pixel, so their frame is never cheaper than ``phong``,
-   which is also the most accurate: dominated in measured time) and
-   ``sss`` (not yet a part).
+   The shading frequency's front is the family's mean per method over the
+   bench's tessellations: ``deferred`` simulates ``flat`` and ``gouraud``
+   per pixel, so in measured time they are slower than ``phong`` and no
+   more accurate, dominated, and not rendered (the output says so, with
+   the figures; a real-time renderer's would be cheaper).
 3. **Search.**  ``deferred`` starts from the cheapest option of every part;
    each round measures one step up the front of each part (one part at a
    time) and keeps the step that lowers the error most, until a candidate
    meets the tolerance or no step gains :data:`MIN_GAIN`.  ``path_ref``
    runs a ladder of spp (doubling) per multiscatter setting, until the
-   tolerance is met or the error stops falling (a biased model's floor).
+   tolerance is met or the error stops falling (a biased model's floor);
+   with subsurface materials one more ladder with their ``method`` =
+   burley (the Christensen-Burley profile instead of the random walk).  A
+   candidate the integrator cannot render (deferred on a light type it
+   does not model) is kept as failed, with its one-line reason.
 4. **Choice.**  The fastest measured candidate within the tolerance; with
    ``time_budget``, the most accurate candidate whose frame time fits.
+5. **Per-material notes** (:func:`material_notes`).  The camera's rays are
+   cast once (:func:`material_masks`: per shape, the covered fraction of
+   each pixel; shapes sharing a BSDF are one material) and each feature's
+   effect is measured on one material's pixels only (:func:`masked_error`):
+   multiscatter switched for that material alone, deferred's environment
+   method (split-sum / SH against Monte Carlo) and area method (LTC
+   against Monte Carlo), and the subsurface method, each between the chosen
+   configuration and the one with that feature changed, both against the
+   reference.  Renders made during the search are reused; the others are
+   counted (``note_renders``).
 
 Each candidate is rendered once cold with its recorded ``seed`` (its
 errors: relMSE and LDR-FLIP, :mod:`shading.tools.bench.metrics`) and
@@ -133,11 +152,24 @@ PART_KEYS = {
     "area": ("area", "ltc_size", "area_samples"),
     "shadows": ("shadows", "shadow_map_res", "pcf_kernel"),
     "ao": ("ao", "ao_samples", "ao_slices", "ao_radius"),
+    "sss": ("sss",),
+    "frequency": ("shading",),
 }
+
+#: Family of the subsurface part (the bench has no such family yet, so its
+#: options always come from :data:`BUILTIN_FRONTS`).
+SUBSURFACE = "subsurface scattering"
 
 #: Bench family of each part.
 PART_FAMILY = {"environment": reg.IBL, "area": reg.AREA, "shadows": reg.SHADOWS,
-               "ao": reg.AO}
+               "ao": reg.AO, "sss": SUBSURFACE, "frequency": reg.FREQUENCY}
+
+#: The shading-frequency family's bench methods and the ``shading`` value
+#: each measures (their budget is the tessellation of the bench's spheres,
+#: a property of the bench's scene, not a knob of the user's: a method's
+#: point on the family's front is its mean over all its budgets).
+FREQUENCY_METHODS = {"deferred_phong_mesh": "phong", "deferred_gouraud": "gouraud",
+                     "deferred_flat": "flat"}
 
 #: Built-in fronts, cheapest first, as (registry method, budget), used
 #: where results.csv lacks the family.  Reasons (figures from README.md's
@@ -164,7 +196,25 @@ BUILTIN_FRONTS = {
     "shadows": (("none", 0), ("deferred_shadow_map", 1024), ("deferred_pcss", 1024),
                 ("deferred_shadows_raytraced", 16)),
     "ao": (("deferred_ao_none", 1), ("deferred_ao_gtao", 4), ("deferred_ao_raytraced", 16)),
+    # sss (deferred's subsurface hook): none is free; preintegrated adds a
+    # curvature G-buffer and a table lookup for punctual lights only;
+    # screen_space a per-pixel image and a separable blur for every light
+    # type.  None is dominated a priori: on tests/test_deferred_sss.py's
+    # directional-light sphere their rel. L1 shape errors are 0.30, 0.19,
+    # 0.24, but preintegrated equals none under area and environment light,
+    # where screen_space still blurs; so all three are measured.
+    "sss": ({"sss": "none"}, {"sss": "preintegrated"}, {"sss": "screen_space"}),
+    # shading frequency: deferred simulates flat and gouraud per pixel (a
+    # vertex is lit once for every pixel that needs it), so their frame is
+    # never cheaper than phong's, which is also the per-pixel model path_ref
+    # uses: both dominated (results.csv's family front, when it has one,
+    # decides instead).
+    "frequency": ({"shading": "phong"},),
 }
+
+#: Size of each built-in part's whole option space where the bench's
+#: registry has no family for it.
+BUILTIN_ALL_OPTIONS = {"sss": 3, "frequency": 3}
 
 
 class RecommendError(ValueError):
@@ -212,11 +262,20 @@ class PbrMaterial:
         return m_ok and r_ok
 
 
+@dataclass
+class SubsurfaceMaterial:
+    """One ``subsurface`` BSDF of the scene's source (in source order)."""
+    label: str
+    method: str          # path_ref's transport inside: random_walk | burley
+
+
 class SceneSource:
     """What the user named, able to load it again with ``pbr``'s
-    ``multiscatter`` set per material (a structural flag: the scene is
+    ``multiscatter`` set per material and ``subsurface``'s ``method`` set
+    for every subsurface material (structural options: the scene is
     rebuilt).  ``ms`` is None (as declared), or a set of material indices
-    with multiscatter on (every other pbr off)."""
+    with multiscatter on (every other pbr off); ``sss_method`` None (as
+    declared) or a :data:`plugins.bsdfs.subsurface.METHODS` name."""
 
     def __init__(self, spec, resolution: Optional[Tuple[int, int]] = None):
         import mitsuba as mi
@@ -255,6 +314,7 @@ class SceneSource:
             resolution = (DEFAULT_WIDTH, max(1, int(round(DEFAULT_WIDTH * h / w))))
         self.resolution = render.check_resolution(resolution)
         self.materials = self._materials()
+        self.subsurface = self._subsurface_materials()
 
     # -- content key of the reference cache
     def content_key(self) -> Optional[str]:
@@ -268,29 +328,65 @@ class SceneSource:
         return "builder:" + self.spec
 
     # -- the pbr materials, in source order
-    def _pbr_nodes_dict(self, d: dict):
+    def _pbr_nodes_dict(self, d: dict, kind: str = "pbr"):
         out = []
 
         def walk(node, path):
             if isinstance(node, dict):
-                if node.get("type") == "pbr":
-                    out.append((node, node.get("id") or ".".join(path) or "pbr"))
+                if node.get("type") == kind:
+                    out.append((node, node.get("id") or ".".join(path) or kind))
                 for k, v in node.items():
                     walk(v, path + [str(k)])
         walk(d, [])
         return out
 
-    def _pbr_nodes_xml(self, root):
+    def _pbr_nodes_xml(self, root, kind: str = "pbr"):
         parents = {c: p for p in root.iter() for c in p}
         out = []
         for el in root.iter("bsdf"):
-            if el.get("type") != "pbr":
+            if el.get("type") != kind:
                 continue
             label, p = el.get("id"), parents.get(el)
             while label is None and p is not None:
                 label, p = (p.get("id") if p.tag == "shape" else None), parents.get(p)
-            out.append((el, label or "pbr_%d" % len(out)))
+            out.append((el, label or "%s_%d" % (kind, len(out))))
         return out
+
+    def _subsurface_materials(self) -> List[SubsurfaceMaterial]:
+        """The subsurface BSDFs of the source (a loaded mi.Scene: none
+        switchable, so none listed; glTF has no subsurface material)."""
+        if self.kind == "xml":
+            out = []
+            for el, label in self._pbr_nodes_xml(self.xml.getroot(), "subsurface"):
+                m = [c.get("value") for c in el if c.get("name") == "method"]
+                out.append(SubsurfaceMaterial(label, m[0] if m else "random_walk"))
+            return out
+        if self.kind in ("dict", "builder"):
+            d = self._source_dict(self.resolution)
+            return [SubsurfaceMaterial(label, str(n.get("method", "random_walk")))
+                    for n, label in self._pbr_nodes_dict(d, "subsurface")]
+        return []
+
+    def declared_max_depth(self) -> Optional[int]:
+        """The max_depth the source's integrator declares (XML or dict), for
+        integrators that do not expose it on the loaded object (Mitsuba's
+        own path)."""
+        if self.kind == "xml":
+            defaults = render.xml_defaults(str(self.spec))
+            for integ in self.xml.getroot().iter("integrator"):
+                for c in integ:
+                    if c.get("name") == "max_depth":
+                        v = c.get("value", "")
+                        v = defaults.get(v[1:], v) if v.startswith("$") else v
+                        try:
+                            return int(v)
+                        except ValueError:
+                            return None
+        if self.kind == "dict":
+            integ = self.dict.get("integrator")
+            if isinstance(integ, dict) and isinstance(integ.get("max_depth"), int):
+                return int(integ["max_depth"])
+        return None
 
     def _source_dict(self, resolution):
         import inspect
@@ -330,22 +426,29 @@ class SceneSource:
                             _number(n.get("roughness", 0.5)))
                 for n, label in self._pbr_nodes_dict(d)]
 
-    def load(self, ms=None, resolution=None):
+    def load(self, ms=None, resolution=None, sss_method: Optional[str] = None):
         """The ``mi.Scene`` at ``resolution`` (default: the source's),
-        multiscatter on for the pbr materials of index in ``ms``."""
+        multiscatter on for the pbr materials of index in ``ms``, every
+        subsurface material's ``method`` set to ``sss_method``."""
         import mitsuba as mi
         resolution = resolution or getattr(self, "resolution", None)
         if self.kind == "scene":
             return render.set_film_and_sampler(self.spec, resolution)
         if self.kind == "xml":
-            if ms is None:
+            if ms is None and sss_method is None:
                 return render.load_scene(str(self.spec), resolution=resolution)
             tree = copy.deepcopy(self.xml)
-            for i, (el, _) in enumerate(self._pbr_nodes_xml(tree.getroot())):
-                for c in [c for c in el if c.get("name") == "multiscatter"]:
-                    el.remove(c)
-                ET.SubElement(el, "boolean", name="multiscatter",
-                              value="true" if i in ms else "false")
+            if ms is not None:
+                for i, (el, _) in enumerate(self._pbr_nodes_xml(tree.getroot())):
+                    for c in [c for c in el if c.get("name") == "multiscatter"]:
+                        el.remove(c)
+                    ET.SubElement(el, "boolean", name="multiscatter",
+                                  value="true" if i in ms else "false")
+            if sss_method is not None:
+                for el, _ in self._pbr_nodes_xml(tree.getroot(), "subsurface"):
+                    for c in [c for c in el if c.get("name") == "method"]:
+                        el.remove(c)
+                    ET.SubElement(el, "string", name="method", value=sss_method)
             folder = os.path.dirname(os.path.abspath(str(self.spec)))
             resolver = mi.Thread.thread().file_resolver()
             if folder not in [str(p) for p in resolver]:
@@ -358,11 +461,18 @@ class SceneSource:
         if ms is not None:
             for i, (node, _) in enumerate(self._pbr_nodes_dict(d)):
                 node["multiscatter"] = i in ms
+        if sss_method is not None:
+            for node, _ in self._pbr_nodes_dict(d, "subsurface"):
+                node["method"] = sss_method
         return render.load_scene(d, resolution=resolution)
 
 
-def describe_scene(scene) -> dict:
-    """Which parts of the lighting the loaded ``scene`` has."""
+def describe_scene(scene, declared_depth: Optional[int] = None) -> dict:
+    """Which parts of the lighting the loaded ``scene`` has, how many of
+    its (non-emitting) shapes are meshes (the shading frequency acts on
+    them only) and how many are ``subsurface`` (identified as deferred
+    does, by the attributes sss_sigma_t and albedo); its integrator's
+    max_depth (else ``declared_depth``, else 8)."""
     import mitsuba as mi
     env = area = punctual = 0
     for e in scene.emitters():
@@ -372,12 +482,16 @@ def describe_scene(scene) -> dict:
             area += 1
         else:
             punctual += 1
-    meshes = sum(1 for s in scene.shapes() if s.is_mesh())
+    meshes = sum(1 for s in scene.shapes() if s.is_mesh() and not s.is_emitter())
+    from plugins.integrators.deferred import MODEL_SUBSURFACE, material_model
+    subsurface = sum(1 for s in scene.shapes()
+                     if s.bsdf() is not None and material_model(s.bsdf()) == MODEL_SUBSURFACE)
     integ = scene.integrator()
     depth = getattr(integ, "max_depth", None)
+    if not (isinstance(depth, int) and depth > 0):
+        depth = declared_depth if declared_depth and declared_depth > 0 else 8
     return {"environment": env, "area_lights": area, "punctual_lights": punctual,
-            "meshes": meshes, "max_depth": int(depth) if isinstance(depth, int) and depth > 0
-            else 8}
+            "meshes": meshes, "subsurface_shapes": subsurface, "max_depth": int(depth)}
 
 
 # ---------------------------------------------------------------------------
@@ -434,31 +548,63 @@ def part_fronts(parts: Sequence[str], rows: List[dict], metric: str) -> Dict[str
                 continue
             if r["method"] not in reg.METHODS or not np.isfinite(r[metric]):
                 continue
-            cells.setdefault((r["method"], r["budget"]), []).append(r)
+            if part == "frequency":
+                if r["method"] not in FREQUENCY_METHODS:
+                    continue
+                cells.setdefault((r["method"], "0"), []).append(r)
+            else:
+                cells.setdefault((r["method"], r["budget"]), []).append(r)
+        dominated = []
         if cells:
             points = [(float(np.mean([r["time_s"] for r in rs])),
                        float(np.mean([r[metric] for r in rs])), key)
                       for key, rs in cells.items()]
             front = pareto_front(points)
+            on_front = {key for _, _, key in front}
+            dominated = [{"method": m, "budget": b, "time_s": t, metric: e}
+                         for t, e, (m, b) in sorted(points, key=lambda p: p[0])
+                         if (m, b) not in on_front]
             options = [(m, int(float(b))) for _, _, (m, b) in front]
             if part == "shadows":
                 options = [("none", 0)] + options
             source = "Pareto front of %s in results.csv (%d of %d measured options)" % (
                 fam, len(front), len(points))
             total = len(points) + (1 if part == "shadows" else 0)
+            if part == "frequency":
+                total = len(FREQUENCY_METHODS)
+                source += "; tried: %s; dominated (slower and no more accurate, mean over " \
+                    "the bench's tessellations): %s" % (
+                        ", ".join("%s (%.3g s, %s %.3g)" % (FREQUENCY_METHODS[m], t, metric, e)
+                                  for t, e, (m, _) in front),
+                        ", ".join("%s (%.3g s, %s %.3g)" % (FREQUENCY_METHODS[d["method"]],
+                                                           d["time_s"], metric, d[metric])
+                                  for d in dominated) or "none")
         else:
             options = list(BUILTIN_FRONTS[part])
             source = "built-in ordering (results.csv has no %s rows)" % fam
-            total = sum(len(m.budgets) for m in reg.METHODS.values()
-                        if m.family == fam and m.name.startswith("deferred")) + \
-                (1 if part == "shadows" else 0)
+            total = BUILTIN_ALL_OPTIONS.get(part) or (
+                sum(len(m.budgets) for m in reg.METHODS.values()
+                    if m.family == fam and m.name.startswith("deferred"))
+                + (1 if part == "shadows" else 0))
+            if part == "frequency":
+                source += "; tried: phong only; flat and gouraud dominated (deferred " \
+                    "simulates them per pixel: never cheaper than phong, less accurate)"
+        if part == "frequency":
+            source += ". Measured time here is deferred's: a real-time renderer's flat " \
+                "or gouraud pass would be cheaper"
         settings, seen = [], set()
-        for m, b in options:
-            s = _option(part, m, b)
+        for opt in options:
+            if isinstance(opt, dict):        # a built-in option of deferred settings
+                s = dict(opt)
+            elif part == "frequency" and opt[0] in FREQUENCY_METHODS:
+                s = {"shading": FREQUENCY_METHODS[opt[0]]}
+            else:
+                s = _option(part, *opt)
             if repr(sorted(s.items())) not in seen:
                 seen.add(repr(sorted(s.items())))
                 settings.append(s)
-        out[part] = {"options": settings, "source": source, "all_options": total}
+        out[part] = {"options": settings, "source": source, "all_options": total,
+                     "dominated": dominated}
     return out
 
 
@@ -519,6 +665,17 @@ def reference_noise(even: np.ndarray, odd: np.ndarray) -> dict:
     return {"flip": metrics.flip(even, odd), "relmse": metrics.relmse(even, odd)}
 
 
+def reference_key(content: str, resolution: Tuple[int, int], integrator_dict: dict, ms,
+                  variant: str, version: str) -> str:
+    """The reference cache's key: the scene's content, the resolution, the
+    reference integrator, the multiscatter switch, the Mitsuba variant (a
+    cuda or scalar variant's float order and sampler differ from llvm's)
+    and the code version (:func:`shading.tools.bench.run.code_version`)."""
+    return hashlib.sha256(repr((content, tuple(resolution), sorted(integrator_dict.items()),
+                                sorted(ms) if ms else None, str(variant), version)).encode()
+                          ).hexdigest()[:20]
+
+
 def load_reference(source: SceneSource, scene, integrator_dict: dict, ref_spp: int, ms,
                    cache_dir, tick=lambda n: None, noise_target: Optional[dict] = None,
                    max_ref_spp: Optional[int] = None):
@@ -538,10 +695,9 @@ def load_reference(source: SceneSource, scene, integrator_dict: dict, ref_spp: i
             "multiscatter": "on for every pbr material" if ms else "as declared"}
     content = source.content_key()
     path = None
+    info["variant"] = mi.variant()
     if content and cache_dir:
-        key = hashlib.sha256(repr((content, (w, h), sorted(integrator_dict.items()),
-                                   sorted(ms) if ms else None, code_version())).encode()
-                             ).hexdigest()[:20]
+        key = reference_key(content, (w, h), integrator_dict, ms, mi.variant(), code_version())
         path = os.path.join(cache_dir, "%s-%dx%d.npz" % (key, w, h))
         info["key"] = key
     sums, passes, render_s, cached = [None, None], 0, 0.0, False
@@ -604,11 +760,13 @@ class Search:
     max_depth: int
     scenes: Dict[object, object] = field(default_factory=dict)
     candidates: List[dict] = field(default_factory=list)
+    #: renders made for the per-material notes only (errors, no timing)
+    extras: List[dict] = field(default_factory=list)
 
-    def scene(self, ms):
-        key = None if ms is None else frozenset(ms)
+    def scene(self, ms, sss_method: Optional[str] = None):
+        key = (None if ms is None else frozenset(ms), sss_method)
         if key not in self.scenes:
-            self.scenes[key] = self.source.load(ms)
+            self.scenes[key] = self.source.load(ms, sss_method=sss_method)
         return self.scenes[key]
 
     def meets(self, c: dict) -> bool:
@@ -623,19 +781,60 @@ class Search:
             return not self.fits(c)
         return self.meets(c)
 
-    def run(self, label: str, integrator: dict, spp: int, ms_label: str, ms, config=None):
+    def _measure(self, ms, sss_method, integrator, spp, repeats, seed) -> dict:
+        try:
+            return measure(self.scene(ms, sss_method), integrator, spp, self.reference,
+                           repeats, seed)
+        except (RuntimeError, TypeError, ValueError) as e:
+            # an integrator that cannot render this scene (e.g. deferred on
+            # a light type it does not model): kept as a failed candidate
+            return {"time_s": math.inf, "first_s": math.inf, "precompute_s": 0.0,
+                    "flip": math.inf, "relmse": math.inf, "seed": int(seed), "image": None,
+                    "error": _root_cause(e)}
+
+    def find(self, label: str) -> Optional[dict]:
+        """A candidate or note render already made under ``label``."""
+        for c in self.candidates + self.extras:
+            if c["label"] == label:
+                return c
+        return None
+
+    def run(self, label: str, integrator: dict, spp: int, ms_label: str, ms, config=None,
+            sss_method: Optional[str] = None):
         for c in self.candidates:  # a configuration is rendered once
             if c["label"] == label:
                 return c
         self.bar.set_description(label[:60])
-        m = measure(self.scene(ms), integrator, spp, self.reference, self.repeats)
-        m.pop("image")
+        m = self._measure(ms, sss_method, integrator, spp, self.repeats, CANDIDATE_SEED)
         c = dict(label=label, integrator=dict(integrator), spp=int(spp),
-                 multiscatter=ms_label, config=config, **m)
+                 multiscatter=ms_label, ms=ms, config=config, sss_method=sss_method, **m)
         c["meets"] = self.meets(c)
         self.candidates.append(c)
         self.bar.update(1)
         return c
+
+    def extra(self, label: str, integrator: dict, spp: int, ms_label: str, ms, config=None,
+              sss_method: Optional[str] = None, seed: int = CANDIDATE_SEED):
+        """A render for the notes (reused if made already): its image and
+        errors, no warm timing; counted in ``extras``."""
+        c = self.find(label)
+        if c is not None:
+            return c
+        self.bar.set_description(("note " + label)[:60])
+        m = self._measure(ms, sss_method, integrator, spp, 0, seed)
+        c = dict(label=label, integrator=dict(integrator), spp=int(spp), multiscatter=ms_label,
+                 ms=ms, config=config, sss_method=sss_method, **m)
+        self.extras.append(c)
+        self.bar.update(1)
+        return c
+
+
+def _root_cause(e: BaseException) -> str:
+    """The innermost cause of ``e`` (Dr.Jit wraps a plugin's error in its
+    own), on one line."""
+    while e.__cause__ is not None:
+        e = e.__cause__
+    return render.one_line(e)
 
 
 def _ms_options(source: SceneSource) -> List[Tuple[str, object]]:
@@ -649,8 +848,8 @@ def _ms_options(source: SceneSource) -> List[Tuple[str, object]]:
 def _deferred_label(config: dict) -> str:
     parts = []
     for part, s in config.items():
-        if part in ("spp", "multiscatter"):
-            continue
+        if part in ("spp", "multiscatter") or (part == "frequency" and s == {"shading": "phong"}):
+            continue   # phong, the default shading frequency, is not named
         parts.append("%s=%s" % (part, ",".join("%s" % v for v in s.values())))
     return "deferred " + " ".join(parts + ["spp=%d" % config["spp"]]
                                   + (["ms=%s" % config["multiscatter"]]
@@ -686,6 +885,8 @@ def search_deferred(S: Search, fronts: Dict[str, dict], ms_opts) -> None:
                      ms[1], config)
 
     current = measure_at(index)
+    if current.get("error"):
+        return          # deferred cannot render this scene: nothing to step from
     # per part, how far up its front the next probe looks: a part whose next
     # option gains nothing (a plateau of near-equal options on the front)
     # looks one further the next round instead of being given up
@@ -711,14 +912,35 @@ def search_deferred(S: Search, fronts: Dict[str, dict], ms_opts) -> None:
         reach = {q: 1 for q in axes}
 
 
-def search_path(S: Search, ms_opts) -> None:
-    """path_ref at doubling spp per multiscatter setting."""
+def _sss_methods(source: SceneSource) -> List[Optional[str]]:
+    """path_ref's subsurface transport per ladder: as declared (None), and
+    the Christensen-Burley profile for every subsurface material where one
+    of them declares the random walk (the profile is a model, the walk the
+    reference's transport: its error is measured, not assumed)."""
+    if any(m.method != "burley" for m in source.subsurface):
+        return [None, "burley"]
+    return [None]
+
+
+def _path_label(spp: int, ms_label: str, sss_method: Optional[str]) -> str:
+    return "path_ref spp=%d ms=%s%s" % (spp, ms_label,
+                                         " sss=%s" % sss_method if sss_method else "")
+
+
+def search_path(S: Search, ms_opts, sss_methods=(None,)) -> None:
+    """path_ref at doubling spp per multiscatter setting; where the scene
+    has subsurface materials, one more ladder with ``method = burley``
+    (at the reference's multiscatter setting)."""
     integ = {"type": "path_ref", "max_depth": S.max_depth}
-    for ms_label, ms in (ms_opts or [("as declared", None)]):
+    ladders = [(ms_label, ms, None) for ms_label, ms in (ms_opts or [("as declared", None)])]
+    ref_ms = ladders[-1]
+    ladders += [(ref_ms[0], ref_ms[1], m) for m in sss_methods if m is not None]
+    for ms_label, ms, sss_method in ladders:
         prev, spp = None, 1
         while spp <= MAX_PATH_SPP:
-            c = S.run("path_ref spp=%d ms=%s" % (spp, ms_label), integ, spp, ms_label, ms)
-            if S.done(c):
+            c = S.run(_path_label(spp, ms_label, sss_method), integ, spp, ms_label, ms,
+                      sss_method=sss_method)
+            if c.get("error") or S.done(c):
                 break
             if prev is not None and not c[S.metric] < prev[S.metric] * (1 - LADDER_MIN_GAIN):
                 break
@@ -733,40 +955,365 @@ def _rank(S: Search) -> List[dict]:
     return sorted(S.candidates, key=key)
 
 
-def _feature_checks(S: Search, chosen: dict) -> List[dict]:
-    """Per rough-metal pbr material: the change of the chosen
-    configuration's error when multiscatter is switched for that material
-    alone (on -> off when chosen with it, off -> on otherwise)."""
-    out = []
-    if chosen["multiscatter"] not in ("on", "off"):
-        return out
-    n = len(S.source.materials)
-    everything = set(range(n))
-    for i, m in enumerate(S.source.materials):
-        if not m.rough_metal:
+# ---------------------------------------------------------------------------
+# Per-material notes: each feature measured on one material's pixels
+# ---------------------------------------------------------------------------
+
+#: Camera rays per pixel side of the material masks (4 x 4 stratified
+#: positions: a pixel's weight for a material is the fraction of its
+#: footprint that material covers, as the box-filtered image mixes them).
+MASK_SUBSAMPLES = 4
+
+#: A material covering less than this many pixels (summed weights) gets no
+#: note: its mean error would be that of one or two pixels.
+MASK_MIN_PIXELS = 4.0
+
+
+def _user_id(name: str) -> bool:
+    return bool(name) and name != "bsdf" and not name.startswith("_unnamed")
+
+
+def material_masks(scene, subsamples: int = MASK_SUBSAMPLES):
+    """Per shape and per material (shapes sharing one BSDF), the fraction of
+    each pixel's footprint it covers, by ray casting the camera's rays
+    (``subsamples``^2 stratified positions per pixel, the film's own
+    mapping of ``sensor.sample_ray``) and comparing ``si.shape`` with each
+    shape.  Returns ``(shape_weights, materials)``: a list of (H, W) arrays
+    in ``scene.shapes()`` order, and a list of dicts (label, model, shapes,
+    weight, pixels, and pbr's mean metallic and roughness on its hits);
+    emitting shapes and materials below :data:`MASK_MIN_PIXELS` are left
+    out of the materials."""
+    import drjit as dr
+    import mitsuba as mi
+    from plugins.integrators.deferred import material_model
+    sensor = scene.sensors()[0]
+    w, h = (int(v) for v in sensor.film().crop_size())
+    n = int(subsamples)
+    idx = dr.arange(mi.UInt32, w * h * n * n)
+    pix, sub = idx // (n * n), idx % (n * n)
+    u = (mi.Float(pix % w) + (mi.Float(sub % n) + 0.5) / n) / w
+    v = (mi.Float(pix // w) + (mi.Float(sub // n) + 0.5) / n) / h
+    ray, _ = sensor.sample_ray(0.0, 0.5, mi.Point2f(u, v), mi.Point2f(0.5, 0.5))
+    si = scene.ray_intersect(ray)
+    valid = si.is_valid()
+    shapes = list(scene.shapes())
+    weights, hits = [], []
+    for sh in shapes:
+        hit = valid & (si.shape == mi.ShapePtr(sh))
+        hits.append(hit)
+        weights.append(np.array(mi.Float(hit), dtype=np.float64).reshape(h, w, n * n).mean(-1))
+    groups: Dict[int, dict] = {}
+    bsdfs = [sh.bsdf() for sh in shapes]      # held, so that id() stays unique
+    for j, (sh, b) in enumerate(zip(shapes, bsdfs)):
+        if b is None or sh.is_emitter():
             continue
+        g = groups.setdefault(id(b), {"bsdf": b, "shapes": [], "index": []})
+        g["shapes"].append(sh.id() or "shape%d" % j)
+        g["index"].append(j)
+    out, labels = [], set()
+    for g in groups.values():
+        b = g["bsdf"]
+        weight = sum(weights[j] for j in g["index"])
+        if weight.sum() < MASK_MIN_PIXELS:
+            continue
+        model = material_model(b)[0]
+        if model == "other":
+            model = b.class_name() if hasattr(b, "class_name") else type(b).__name__
+        label = b.id() if _user_id(b.id()) else "+".join(g["shapes"])
+        while label in labels:
+            label += "'"
+        labels.add(label)
+        m = {"label": label, "model": model, "shapes": g["shapes"], "index": g["index"],
+             "weight": weight, "pixels": float(weight.sum())}
+        if model == "pbr":
+            hit = hits[g["index"][0]]
+            for j in g["index"][1:]:
+                hit = hit | hits[j]
+            mask = np.array(hit, dtype=bool)
+            for attr in ("metallic", "roughness"):
+                try:
+                    val = np.array(b.eval_attribute_1(attr, si, hit), dtype=np.float64)
+                    m[attr] = round(float(val[mask].mean()), 3) if mask.any() else None
+                except Exception:     # textured or unreadable: not named
+                    m[attr] = None
+        out.append(m)
+    return weights, out
+
+
+def _error_map(metric: str, image: np.ndarray, reference: np.ndarray) -> np.ndarray:
+    """Per-pixel error whose mean is :func:`metrics.flip` (FLIP's error
+    map) or :func:`metrics.relmse` (the mean over channels of
+    (x - r)^2 / (r^2 + eps)); inf where the image is not finite."""
+    x = np.asarray(image, dtype=np.float64)[:, :, :3]
+    r = np.asarray(reference, dtype=np.float64)[:, :, :3]
+    if metric == "flip":
+        import flip_evaluator as fl
+        ref = np.ascontiguousarray(metrics.to_ldr_srgb(r))
+        test = np.ascontiguousarray(metrics.to_ldr_srgb(x))
+        err, _, _ = fl.evaluate(ref, test, "LDR", inputsRGB=True, applyMagma=False,
+                                computeMeanError=True)
+        err = np.asarray(err, dtype=np.float64)
+        return err.reshape(err.shape[0], err.shape[1], -1)[:, :, 0]
+    e = ((x - r) ** 2 / (r * r + metrics.RELMSE_EPS)).mean(-1)
+    return np.where(np.all(np.isfinite(x), -1), e, np.inf)
+
+
+def masked_error(metric: str, image: np.ndarray, reference: np.ndarray,
+                 weight: np.ndarray) -> float:
+    """``metric`` on the pixels of ``weight`` (the weighted mean of its
+    error map; FLIP is evaluated on the whole image, so a material's
+    neighbours enter through FLIP's filters as a viewer sees them)."""
+    e = _error_map(metric, image, reference)
+    return float(np.sum(e * weight) / max(float(np.sum(weight)), 1e-12))
+
+
+def _ms_text(m: dict) -> str:
+    bits = ["%s %s" % (k, m[k]) for k in ("metallic", "roughness") if m.get(k) is not None]
+    return "%s (%s%s)" % (m["label"], m["model"], ", " + ", ".join(bits) if bits else "")
+
+
+def _method_text(part: str, opt: dict) -> str:
+    """A part's option in words (``split_sum``, ``mc 16 samples``...)."""
+    if part == "environment":
+        d, sp = opt.get("ibl_diffuse", "sh"), opt.get("ibl_specular", "split_sum")
+        if d == sp == "mc":
+            return "Monte Carlo (%s samples)" % opt.get("env_samples", 64)
+        return "%s + %s" % (d, sp)
+    if part == "area":
+        if opt.get("area") == "mc":
+            return "Monte Carlo (%s samples)" % opt.get("area_samples", 16)
+        return str(opt.get("area", "ltc"))
+    return ",".join(str(v) for v in opt.values())
+
+
+def _is_exact(part: str, opt: dict) -> bool:
+    if part == "environment":
+        return opt.get("ibl_diffuse") == "mc" and opt.get("ibl_specular") == "mc"
+    return opt.get("area") == "mc"
+
+
+def _deferred_settings(config: dict) -> dict:
+    settings = {"type": "deferred"}
+    for p, opt in config.items():
+        if p not in ("spp", "multiscatter"):
+            settings.update(opt)
+    return settings
+
+
+#: Samples of the Monte Carlo alternative a note prefers when none was
+#: rendered in the search (the built-in fronts' middle rung).
+NOTE_MC_SAMPLES = 16
+
+
+def _alternative(S: Search, part: str, chosen_opt: dict, options: List[dict],
+                 config: dict) -> Optional[dict]:
+    """The option of ``part`` a note compares with: Monte Carlo where the
+    chosen one approximates (one already rendered with the rest of the
+    configuration if any, the most samples first), else the part's
+    cheapest approximation."""
+    exact = _is_exact(part, chosen_opt)
+    alts = [o for o in options if _is_exact(part, o) != exact and o != chosen_opt]
+    if not alts:   # the front dropped them (dominated on the bench): the built-in ones
+        alts = [o for o in (_option(part, *mb) for mb in BUILTIN_FRONTS[part])
+                if _is_exact(part, o) != exact]
+    if not alts:
+        return None
+    if exact:
+        return alts[0]
+    rendered = [o for o in alts if S.find(_deferred_label(dict(config, **{part: o})))]
+    if rendered:
+        return rendered[-1]
+    key = "env_samples" if part == "environment" else "area_samples"
+    return min(alts, key=lambda o: abs(math.log(max(1, o.get(key, NOTE_MC_SAMPLES))
+                                                / NOTE_MC_SAMPLES)))
+
+
+def _structural(bsdf):
+    """The structural options a rebuilt scene switches: pbr's config
+    (multiscatter) and subsurface's method (None elsewhere)."""
+    if bsdf is None:
+        return None
+    return (repr(getattr(bsdf, "m_config", None)), getattr(bsdf, "m_method", None))
+
+
+def material_notes(S: Search, chosen: dict, fronts: Dict[str, dict]) -> Tuple[List[dict], dict]:
+    """Per material (shapes sharing a BSDF, seen by the camera), which model
+    features the scene needs, each measured on that material's pixels only
+    (:func:`material_masks`, :func:`masked_error`):
+
+    - ``multiscatter`` (pbr rough metals): the chosen configuration against
+      the same one with that material's multiscatter switched (its mask:
+      the shapes whose BSDF the switch changed);
+    - ``environment`` / ``area`` (deferred): the chosen method against
+      Monte Carlo (or, when Monte Carlo was chosen, the cheapest
+      approximation), the rest of the configuration kept;
+    - ``sss`` (subsurface materials): deferred's other ``sss`` methods, or
+      path_ref's other subsurface transport (walk / Burley profile).
+
+    Each render that the search made already is reused (same label, same
+    seed); the others are rendered once at the chosen seed, without timing.
+    Returns (notes, {"renders": extra renders, "reused": reused ones})."""
+    metric, tol = S.metric, S.tol
+    scene = S.scene(chosen.get("ms"), chosen.get("sss_method"))
+    shape_w, mats = material_masks(scene)
+    ref = S.reference
+    notes, used = [], {"renders": 0, "reused": 0}
+    n_before = len(S.extras)
+    reused = set()
+
+    def get(label, *a, **k):
+        c = S.find(label)
+        if c is not None:
+            if c is not chosen:
+                reused.add(label)
+            return c
+        return S.extra(label, *a, seed=chosen["seed"], **k)
+
+    def err(c, weight):
+        if c.get("image") is None:      # a failed render
+            return math.inf
+        return masked_error(metric, c["image"], ref, weight)
+
+    e_chosen = {m["label"]: err(chosen, m["weight"]) for m in mats}
+
+    # -- multiscatter, per rough-metal pbr material of the source
+    if chosen["multiscatter"] in ("on", "off"):
+        n = len(S.source.materials)
         on = chosen["multiscatter"] == "on"
-        ms = everything - {i} if on else {i}
-        S.bar.set_description("feature check %s" % m.label)
-        r = measure(S.scene(ms), chosen["integrator"], chosen["spp"], S.reference, 0,
-                    chosen["seed"])
-        r.pop("image")
-        delta = r[S.metric] - chosen[S.metric]
-        if on:
-            keep = not (np.isfinite(r[S.metric]) and r[S.metric] <= S.tol)
-            text = ("%s (metallic %s, roughness %s): dropping multiscatter changes %s by "
-                    "%+.3g (to %.3g): %s" % (m.label, m.metallic, m.roughness, S.metric, delta,
-                                             r[S.metric], "keep it" if keep else
-                                             "drop it (within tolerance without)"))
-        else:
-            keep = False
-            text = ("%s (metallic %s, roughness %s): single scattering is within "
-                    "tolerance; multiscatter would change %s by %+.3g: not needed"
-                    % (m.label, m.metallic, m.roughness, S.metric, delta))
-        out.append({"material": m.label, "metallic": m.metallic, "roughness": m.roughness,
-                    "feature": "multiscatter", "keep": keep, "delta": delta,
-                    "error_switched": r[S.metric], "text": text})
-    return out
+        base_str = [_structural(sh.bsdf()) for sh in scene.shapes()]
+        for i, pm in enumerate(S.source.materials):
+            if not pm.rough_metal:
+                continue
+            ms = set(range(n)) - {i} if on else {i}
+            alt_scene = S.scene(ms, chosen.get("sss_method"))
+            changed = [j for j, sh in enumerate(alt_scene.shapes())
+                       if j < len(base_str) and _structural(sh.bsdf()) != base_str[j]]
+            weight = sum((shape_w[j] for j in changed), np.zeros_like(shape_w[0])) \
+                if shape_w else None
+            if weight is None or weight.sum() < MASK_MIN_PIXELS:
+                continue
+            S.bar.set_description("note multiscatter %s" % pm.label)
+            c = get("%s [multiscatter %s on %s]" % (chosen["label"], "off" if on else "on",
+                                                     pm.label),
+                    chosen["integrator"], chosen["spp"], chosen["multiscatter"], ms,
+                    chosen.get("config"), sss_method=chosen.get("sss_method"))
+            if c.get("error"):
+                continue
+            e_c, e_s = err(chosen, weight), err(c, weight)
+            diff = masked_error(metric, c["image"], chosen["image"], weight)
+            if on:
+                keep = e_s > tol and e_s > e_c * (1.0 + MIN_GAIN)
+                text = ("%s (metallic %s, roughness %s): multiscatter changes %s on its pixels "
+                        "by %.3g (%.3g with it, %.3g without): %s" % (
+                            pm.label, pm.metallic, pm.roughness, metric, e_s - e_c, e_c, e_s,
+                            "keep it" if keep else "drop it (within tolerance without)"
+                            if e_s <= tol else "drop it (no gain)"))
+            else:
+                keep = e_c > tol and e_s < e_c * (1.0 - MIN_GAIN)
+                text = ("%s (metallic %s, roughness %s): multiscatter would change %s on its "
+                        "pixels by %+.3g (%.3g without, %.3g with): %s" % (
+                            pm.label, pm.metallic, pm.roughness, metric, e_s - e_c, e_c, e_s,
+                            "needs it (over the tolerance without)" if keep else
+                            "not needed (single scattering is within tolerance)"
+                            if e_c <= tol else "not needed (it does not lower the error)"))
+            notes.append({"material": pm.label, "metallic": pm.metallic,
+                          "roughness": pm.roughness, "feature": "multiscatter", "keep": keep,
+                          "chosen": "on" if on else "off", "error_chosen": e_c,
+                          "error_switched": e_s, "delta": e_s - e_c, "difference": diff,
+                          "pixels": float(weight.sum()), "text": text})
+
+    # -- deferred's environment and area methods, per material: of the chosen
+    # configuration, or (path_ref chosen) of deferred's most accurate one
+    deferred = chosen["integrator"].get("type") == "deferred" and chosen.get("config")
+    dbase = chosen if deferred else min(
+        (c for c in S.candidates if c["integrator"].get("type") == "deferred"
+         and np.isfinite(c[metric])), key=lambda c: c[metric], default=None)
+    e_base = e_chosen if dbase is chosen else (
+        {m["label"]: err(dbase, m["weight"]) for m in mats} if dbase is not None else {})
+    prefix = "" if dbase is chosen else "deferred's most accurate candidate: "
+    for part in ("environment", "area"):
+        if dbase is None or part not in (dbase.get("config") or {}):
+            continue
+        opt = dbase["config"][part]
+        alt = _alternative(S, part, opt, fronts[part]["options"], dbase["config"])
+        if alt is None:
+            continue
+        cfg = dict(dbase["config"], **{part: alt})
+        c = get(_deferred_label(cfg), _deferred_settings(cfg), dbase["spp"],
+                dbase["multiscatter"], dbase.get("ms"), cfg)
+        if c.get("error"):
+            continue
+        exact = _is_exact(part, opt)
+        for m in mats:
+            e_c, e_a = e_base[m["label"]], err(c, m["weight"])
+            diff = masked_error(metric, c["image"], dbase["image"], m["weight"])
+            approx_err, exact_err = (e_a, e_c) if exact else (e_c, e_a)
+            approx_txt, exact_txt = ((_method_text(part, alt), _method_text(part, opt))
+                                     if exact else (_method_text(part, opt),
+                                                    _method_text(part, alt)))
+            needs = approx_err > tol and exact_err < approx_err * (1.0 - MIN_GAIN)
+            if not needs and approx_err <= tol:
+                verdict = "%s is within tolerance" % approx_txt
+            elif not needs:
+                verdict = ("over the tolerance with either (the error is elsewhere: other "
+                           "parts, indirect light)")
+            else:
+                verdict = "needs %s" % exact_txt
+            text = ("%s%s: %s %s: %s %.3g on its pixels, %s %.3g (the two differ by %.3g): %s" % (
+                prefix, _ms_text(m), part, "light" if part == "area" else "lighting", approx_txt,
+                approx_err, exact_txt, exact_err, diff, verdict))
+            notes.append({"material": m["label"], "model": m["model"],
+                          "metallic": m.get("metallic"), "roughness": m.get("roughness"),
+                          "feature": part, "of": "chosen" if dbase is chosen else dbase["label"],
+                          "chosen": _method_text(part, opt),
+                          "switched": _method_text(part, alt), "keep": bool(exact and needs),
+                          "needs_exact": bool(needs), "error_chosen": e_c,
+                          "error_switched": e_a, "delta": e_a - e_c, "difference": diff,
+                          "pixels": m["pixels"], "text": text})
+
+    # -- subsurface: deferred's sss methods / path_ref's transport
+    sss_mats = [m for m in mats if m["model"] == "subsurface"]
+    if sss_mats:
+        variants = []             # (name, candidate)
+        if deferred and "sss" in chosen["config"]:
+            for o in fronts["sss"]["options"]:
+                cfg = dict(chosen["config"], sss=o)
+                c = chosen if o == chosen["config"]["sss"] else get(
+                    _deferred_label(cfg), _deferred_settings(cfg), chosen["spp"],
+                    chosen["multiscatter"], chosen.get("ms"), cfg)
+                variants.append(("sss=%s" % o["sss"], c))
+        elif chosen["integrator"].get("type") == "path_ref":
+            declared = chosen.get("sss_method")
+            for method in ([None] + [x for x in _sss_methods(S.source) if x]):
+                label = _path_label(chosen["spp"], chosen["multiscatter"], method)
+                c = chosen if method == declared else get(
+                    label, chosen["integrator"], chosen["spp"], chosen["multiscatter"],
+                    chosen.get("ms"), chosen.get("config"), sss_method=method)
+                variants.append(("method %s" % (method or "as declared"), c))
+        for m in sss_mats:
+            errs = [(name, err(c, m["weight"]), c is chosen) for name, c in variants
+                    if not c.get("error")]
+            if not errs:
+                continue
+            mine = [e for e in errs if e[2]][0]
+            best = min(errs, key=lambda e: e[1])
+            verdict = ("%s is within tolerance on its pixels" % mine[0] if mine[1] <= tol
+                       else "over the tolerance on its pixels")
+            if best[1] < mine[1] * (1.0 - MIN_GAIN):
+                verdict += "; %s is more accurate here" % best[0]
+            text = "%s: subsurface %s: %s" % (
+                _ms_text(m), ", ".join("%s %s %.3g%s" % (name, metric, e, " (chosen)" if ch
+                                                         else "") for name, e, ch in errs),
+                verdict)
+            notes.append({"material": m["label"], "model": m["model"], "feature": "sss",
+                          "chosen": mine[0], "errors": {name: e for name, e, _ in errs},
+                          "keep": mine[1] <= tol, "error_chosen": mine[1],
+                          "pixels": m["pixels"], "text": text})
+    used["renders"] = len(S.extras) - n_before
+    used["reused"] = len(reused)
+    used["materials"] = [{"material": m["label"], "model": m["model"], "pixels": m["pixels"],
+                          "shapes": m["shapes"], metric: e_chosen[m["label"]]} for m in mats]
+    return notes, used
 
 
 def _json_safe(v):
@@ -836,7 +1383,7 @@ def recommend(scene=None, flip: Optional[float] = None, relmse: Optional[float] 
     ms_opts = _ms_options(source)
     ms_ref = ms_opts[-1][1] if ms_opts else None
     base = source.load(None)
-    has = describe_scene(base)
+    has = describe_scene(base, source.declared_max_depth())
     parts = []
     if has["environment"]:
         parts += ["environment", "ao"]
@@ -844,6 +1391,11 @@ def recommend(scene=None, flip: Optional[float] = None, relmse: Optional[float] 
         parts.append("area")
     if has["area_lights"] or has["punctual_lights"]:
         parts.append("shadows")
+    if has["subsurface_shapes"]:
+        parts.append("sss")
+    if has["meshes"]:
+        parts.append("frequency")
+    sss_methods = _sss_methods(source)
     rows = read_bench(bench_results if bench_results is not None
                       else os.path.join(ROOT, "benchmarks", "results.csv"))
     fronts = part_fronts(parts, rows, metric)
@@ -854,7 +1406,7 @@ def recommend(scene=None, flip: Optional[float] = None, relmse: Optional[float] 
     for p in parts:
         full *= fronts[p]["all_options"]
     full *= len(DEFERRED_SPP) * max(1, len(ms_opts))
-    full += int(math.log2(MAX_PATH_SPP) + 1) * max(1, len(ms_opts))
+    full += int(math.log2(MAX_PATH_SPP) + 1) * (max(1, len(ms_opts)) + len(sss_methods) - 1)
 
     bar = tqdm(total=None, desc="reference", unit="render", disable=not progress,
                dynamic_ncols=True)
@@ -868,30 +1420,41 @@ def recommend(scene=None, flip: Optional[float] = None, relmse: Optional[float] 
         S = Search(source, reference, metric, float(tol), time_budget, int(repeats), bar,
                    has["max_depth"])
         if ms_ref is not None:
-            S.scenes[frozenset(ms_ref)] = ref_scene
+            S.scenes[(frozenset(ms_ref), None)] = ref_scene
         else:
-            S.scenes[None] = base
+            S.scenes[(None, None)] = base
         try:
             search_deferred(S, fronts, ms_opts)
-            search_path(S, ms_opts)
+            search_path(S, ms_opts, sss_methods)
         except KeyboardInterrupt:
             interrupted = True
         ranked = _rank(S)
         chosen = ranked[0] if ranked else None
         ok = chosen is not None and (S.fits(chosen) if time_budget is not None
                                      else chosen["meets"])
-        checks = []
+        checks, note_info = [], {"renders": 0, "reused": 0, "materials": []}
         if ok and feature_checks and not interrupted:
             try:
-                checks = _feature_checks(S, chosen)
+                checks, note_info = material_notes(S, chosen, fronts)
             except KeyboardInterrupt:
                 interrupted = True
     finally:
         bar.close()
 
     def public(c):
-        return {k: c[k] for k in ("label", "integrator", "spp", "multiscatter", "time_s",
-                                  "first_s", "precompute_s", "flip", "relmse", "meets", "seed")}
+        d = {k: c[k] for k in ("label", "integrator", "spp", "multiscatter", "time_s",
+                               "first_s", "precompute_s", "flip", "relmse", "meets", "seed")}
+        if c.get("sss_method"):
+            d["sss_method"] = c["sss_method"]
+        if c.get("error"):
+            d["error"] = c["error"]
+        return d
+
+    changes = {}
+    if ok and chosen["multiscatter"] in ("on", "off"):
+        changes["multiscatter"] = chosen["multiscatter"]
+    if ok and chosen.get("sss_method"):
+        changes["subsurface_method"] = chosen["sss_method"]
 
     result = {
         "scene": render.scene_label(source.spec) if source.kind != "dict" else "scene",
@@ -901,16 +1464,20 @@ def recommend(scene=None, flip: Optional[float] = None, relmse: Optional[float] 
         "time_s": chosen["time_s"] if ok else None,
         "flip": chosen["flip"] if ok else None,
         "relmse": chosen["relmse"] if ok else None,
-        "scene_changes": ({"multiscatter": chosen["multiscatter"]}
-                          if ok and chosen["multiscatter"] in ("on", "off") else {}),
+        "scene_changes": changes,
         "seed": chosen["seed"] if ok else None,
         "reference": ref_info,
         "candidates": [public(c) for c in ranked],
         "rendered": len(ranked),
         "full_combinations": full,
+        "failed": sorted({(c["label"].split(" ")[0], c["error"]) for c in ranked
+                          if c.get("error")}),
         "parts": {p: {"options": f["options"], "source": f["source"]} for p, f in fronts.items()},
         "scene_parts": has,
         "materials": checks,
+        "material_masks": note_info["materials"],
+        "note_renders": note_info["renders"],
+        "note_renders_reused": note_info["reused"],
         "resolution": list(source.resolution),
         "interrupted": interrupted,
         "total_s": time.perf_counter() - t_start,
@@ -961,8 +1528,14 @@ def format_table(result: dict, top: int = 8) -> str:
     lines.append("%d candidates rendered (the full combination count is %d)%s" % (
         result["rendered"], result["full_combinations"],
         "; interrupted: what was measured is kept" if result["interrupted"] else ""))
+    for kind, error in result.get("failed", []):
+        lines.append("  %s could not render this scene: %s" % (kind, error))
     for p, f in result["parts"].items():
         lines.append("  %s: %s" % (p, f["source"]))
+    if result["materials"]:
+        lines.append("per material, on its own pixels (%d extra renders, %d reused from the "
+                     "search):" % (result.get("note_renders", 0),
+                                   result.get("note_renders_reused", 0)))
     for c in result["materials"]:
         lines.append("  * " + c["text"])
     return "\n".join(lines)

@@ -3,10 +3,12 @@
 
 Renders a converged ``path_ref`` reference of SCENE (cached by content),
 measures ``deferred`` configurations (one part at a time, only the options
-on their family's Pareto front) and ``path_ref`` at doubling spp, with and
-without ``pbr``'s multiscatter where the scene has rough metals, prints a
-short table and writes ``DIR/recommendation.json``
-(:mod:`shading.tools.recommend`).
+on their family's Pareto front; ``sss`` where the scene has subsurface
+materials) and ``path_ref`` at doubling spp, with and without ``pbr``'s
+multiscatter where the scene has rough metals (and with the Burley profile
+for subsurface materials), prints a short table with per-material notes
+(each feature measured on that material's pixels) and writes
+``DIR/recommendation.json`` (:mod:`shading.tools.recommend`).
 """
 from __future__ import annotations
 

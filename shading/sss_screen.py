@@ -43,6 +43,14 @@ N_TAPS = 17
 #: 2 passes x taps x 2 bilinear corners of gathers per channel and pixel).
 N_TAPS_MAX = 255
 
+#: ``n_taps`` / ``sss_taps`` = 0: the count chosen per image by
+#: :func:`auto_taps` from the kernel's width in pixels (``deferred``'s
+#: default): taps at most TAP_SPACING_PX apart within X_RESOLVE_D d of the
+#: centre (the projected profile's mass beyond 10 d is 1.0 %).
+N_TAPS_AUTO = 0
+TAP_SPACING_PX = 2.0
+X_RESOLVE_D = 10.0
+
 #: The committed pre-integrated table (shading/data/sss_preintegrated.npz)
 #: and its field.
 LUT_TABLE, LUT_FIELD = "sss_preintegrated", "D"
@@ -115,22 +123,67 @@ def kernel_burley_1d(n_taps=N_TAPS, x_max_d=X_MAX_D):
 
 # ------------------------------------------------------------------ the blur
 
+def auto_taps(d_px_max, spacing_px=TAP_SPACING_PX, x_resolve_d=X_RESOLVE_D,
+              x_max_d=X_MAX_D):
+    """Taps per pass for a kernel whose d spans at most ``d_px_max`` pixels
+    (the ``sss_taps`` = 0 default of ``deferred``): the smallest odd count
+    in [N_TAPS, N_TAPS_MAX] whose taps (quadratic spacing, x_i = x_max (i /
+    h)^2 d) are at most ``spacing_px`` pixels apart everywhere within
+    ``x_resolve_d`` d of the centre (X_RESOLVE_D = 10 d holds 99 % of the
+    projected profile's mass), N_TAPS_MAX where none is.
+
+    Why: a fixed count scaled in screen space leaves gaps of x_max (2 i -
+    1) / h^2 d pixels between taps i - 1 and i; once those exceed a couple
+    of pixels, a sharp irradiance edge (a shadow) is sampled by a few
+    isolated taps and the blur bands (stripes parallel to the edge, a
+    different period per channel since d differs).  Jimenez et al. 2015's
+    reference implementation (SeparableSSS.h) picks its sample count
+    (SSSS_QUALITY: 11, 17 or 25 samples) for the screen resolution, the
+    kernel's width in pixels, by hand ("the quality is with respect to
+    1080p"); this chooses it from the width per image.  The gap between
+    taps i - 1 and i grows with i, so the widest one in the resolved range
+    is at the tap i* = ceil(h sqrt(x_resolve / x_max)) that first reaches
+    it."""
+    d = float(d_px_max)
+    if not np.isfinite(d) or d <= 0.0:
+        return N_TAPS
+    for h in range((N_TAPS - 1) // 2, (N_TAPS_MAX - 1) // 2 + 1):
+        i = min(h, int(np.ceil(h * np.sqrt(x_resolve_d / x_max_d))))
+        if x_max_d * (2 * i - 1) / h ** 2 * d <= spacing_px:
+            return 2 * h + 1
+    return N_TAPS_MAX
+
+
+_kernels = {}
+
+
+def _kernel(n_taps):
+    if n_taps not in _kernels:
+        _kernels[n_taps] = kernel_burley_1d(n_taps)
+    return _kernels[n_taps]
+
+
 def _blur_pass(img, depth, valid, d_px, d_world, width, height, horizontal, offsets, weights,
                follow):
+    """One 1-D pass, one evaluated kernel per tap: the tap's offset and
+    weight are opaque scalars, so every tap (and every tap count) runs the
+    same compiled kernel (an unrolled 255-tap pass took 48 s to compile)."""
     m = backend(depth)
     n = width * height
     idx = dr.arange(m.UInt32, n)
     px = m.Float(idx % width)
     py = m.Float(idx // width)
     along, size = (px, width) if horizontal else (py, height)
-    out = [m.Float(0.0), m.Float(0.0), m.Float(0.0)]
     centre = [img[0], img[1], img[2]]
+    w0 = float(np.sum(weights[offsets == 0.0]))
+    out = [dr.opaque(m.Float, w0) * centre[c] for c in range(3)]
+    dr.eval(out)
     for off, w in zip(offsets, weights):
+        if off == 0.0:
+            continue
+        o, wt = dr.opaque(m.Float, float(off)), dr.opaque(m.Float, float(w))
         for c in range(3):
-            if off == 0.0:
-                out[c] += float(w) * centre[c]
-                continue
-            pos = along + float(off) * d_px[c]
+            pos = along + o * d_px[c]
             p0 = dr.floor(pos)
             frac = pos - p0
             acc = m.Float(0.0)
@@ -145,7 +198,8 @@ def _blur_pass(img, depth, valid, d_px, d_world, width, height, horizontal, offs
                 blend = dr.clip(dr.abs(z - depth) / (follow * d_world[c]), 0.0, 1.0)
                 blend = dr.select(ok, blend, 1.0)
                 acc += cw * dr.lerp(v, centre[c], blend)
-            out[c] += float(w) * acc
+            out[c] = out[c] + wt * acc
+        dr.eval(out)
     return [dr.select(valid, out[c], centre[c]) for c in range(3)]
 
 
@@ -170,14 +224,16 @@ def blur_diffuse(irradiance_img, depth_img, valid, mfp_rgb, pixels_per_unit, *, 
     per pixel (or broadcast constants), the material's mean free path
     (scene units) and albedo; ``pixels_per_unit``: pixels spanned by one
     scene unit at depth 1 (perspective: height / (2 tan(fov_y / 2))) or at
-    any depth (orthographic).  Returns the blurred RGB (a list of three
-    Floats turned into the type of ``irradiance_img``), equal to the input
-    where ``valid`` is false.  A constant image over a valid region of
-    constant depth is returned unchanged (the weights sum to 1; taps off
-    the image or off the material take the centre's value).
+    any depth (orthographic); ``n_taps``: taps per pass, an odd integer in
+    [1, N_TAPS_MAX], or N_TAPS_AUTO (0): :func:`auto_taps` of the widest d
+    in pixels over the valid pixels and channels (no banding on wide
+    kernels; N_TAPS on narrow ones).  Returns the blurred RGB (a list of
+    three Floats turned into the type of ``irradiance_img``), equal to the
+    input where ``valid`` is false.  A constant image over a valid region
+    of constant depth is returned unchanged (the weights sum to 1; taps
+    off the image or off the material take the centre's value).
     """
     m = backend(depth_img)
-    offsets, weights = kernel_burley_1d(n_taps)
     depth = m.Float(depth_img)
     scale = pixels_per_unit / dr.maximum(depth, 1e-12) if perspective else \
         m.Float(pixels_per_unit)
@@ -185,6 +241,12 @@ def blur_diffuse(irradiance_img, depth_img, valid, mfp_rgb, pixels_per_unit, *, 
     d_px = [d_world[c] * scale for c in range(3)]
     img = [m.Float(irradiance_img[c]) for c in range(3)]
     valid = m.Bool(valid)
+    dr.eval(depth, d_world, d_px, img, valid)
+    if n_taps == N_TAPS_AUTO:
+        widest = [np.max(np.array(dr.select(valid, d_px[c], 0.0)), initial=0.0)
+                  for c in range(3)]
+        n_taps = auto_taps(max(widest))
+    offsets, weights = _kernel(int(n_taps))
     for horizontal in (True, False):
         img = _blur_pass(img, depth, valid, d_px, d_world, width, height, horizontal, offsets,
                          weights, follow_depth)

@@ -2,10 +2,16 @@
 ``sss_taps`` (taps per pass of the screen-space kernel) and ``sss_lut_size``
 (the pre-integrated table resampled to N x (2 N + 1) nodes).
 
-Independent checks: the defaults render exactly what the committed kernel
-and table give (the knob set to the constants written out here); one tap
-is no blur at all (sss = none); the blur converges toward a 129-tap kernel
-as taps are added; the resampled table at sizes whose nodes fall on
+Independent checks: the default ``sss_taps`` = 0 (auto) picks the count
+from the kernel's width in pixels: on a narrow kernel it renders exactly
+the committed 17-tap kernel, on the wide kernels of scenes.subsurface it
+removes the banding a fixed 17 taps leave on a shadowed flat face
+(measured against a 255-tap render) and renders what the explicit count of
+the rule (recomputed here from the scene) gives; the rule's count is the
+smallest whose tap gaps are within the spacing (brute force over the
+kernel's offsets); one tap is no blur at all (sss = none); the blur
+converges toward a 129-tap kernel as taps are added; the default table is
+the committed one; the resampled table at sizes whose nodes fall on
 committed nodes is a slice of the committed array; a 2-node table is far
 off and the error falls as the table grows.
 """
@@ -66,9 +72,9 @@ def rel_l1(a, b):
 # ------------------------------------------------------------------ errors ---
 
 @pytest.mark.parametrize("props, words", [
-    ({"sss_taps": 4}, ("'sss_taps'", "4", "odd", "255")),
+    ({"sss_taps": 4}, ("'sss_taps'", "4", "odd", "255", "0 (auto")),
     ({"sss_taps": 257}, ("'sss_taps'", "257", "odd", "255")),
-    ({"sss_taps": 0}, ("'sss_taps'", "0", ">= 1")),
+    ({"sss_taps": -1}, ("'sss_taps'", "-1", ">= 0")),
     ({"sss_lut_size": 65}, ("'sss_lut_size'", "65", "[2, 64]")),
     ({"sss_lut_size": 1}, ("'sss_lut_size'", "1", ">= 2")),
     ({"sss_lut_size": 7.5}, ("'sss_lut_size'", "7.5", "integer")),
@@ -86,14 +92,90 @@ def test_bad_values_give_one_line_errors(props, words):
 
 # ------------------------------------------------------------------ taps ---
 
-def test_default_taps_are_the_committed_kernel():
-    """No knob = 17 taps (the kernel before the knob existed: N_TAPS)."""
-    assert sss_screen.N_TAPS == 17
+def test_default_taps_on_a_narrow_kernel_are_the_committed_kernel():
+    """No knob = auto (0); on the slab the kernel is narrow (d = 0.05 / s(A)
+    at depth 2.9, 16 / tan 30 deg pixels per unit: d < 0.5 px), so the
+    rule's floor, 17 taps (the kernel before the rule: N_TAPS), renders."""
+    assert sss_screen.N_TAPS == 17 and sss_screen.N_TAPS_AUTO == 0
+    d_px = 0.05 / (1.9 - 0.4 + 3.5 * 0.4 ** 2) * (16 / np.tan(np.radians(30.0))) / 2.9
+    assert d_px < 0.5 and sss_screen.auto_taps(d_px) == 17
     base = render(slab({"type": "deferred", "sss": "screen_space"}))
     same = render(slab({"type": "deferred", "sss": "screen_space", "sss_taps": 17}))
     assert np.array_equal(base, same)
     other = render(slab({"type": "deferred", "sss": "screen_space", "sss_taps": 15}))
     assert not np.array_equal(base, other)
+
+
+@pytest.mark.parametrize("d_px", [0.3, 1.0, 2.5, 4.0, 7.0, 9.0, 30.0])
+def test_auto_taps_is_the_smallest_count_within_the_spacing(d_px):
+    """Brute force over kernel_burley_1d's own offsets: the chosen count's
+    largest gap between neighbouring taps within X_RESOLVE_D d of the centre
+    (a gap counts if it starts inside) is <= TAP_SPACING_PX pixels and the
+    next smaller odd count's is not (unless the count is the floor N_TAPS);
+    where no count reaches it, N_TAPS_MAX."""
+    def widest_gap(n):
+        off = sss_screen.kernel_burley_1d(n)[0]
+        off = off[off >= 0]
+        gaps = np.diff(off)[off[:-1] < sss_screen.X_RESOLVE_D]
+        return gaps.max() * d_px
+    n = sss_screen.auto_taps(d_px)
+    assert n % 2 == 1 and sss_screen.N_TAPS <= n <= sss_screen.N_TAPS_MAX
+    if widest_gap(sss_screen.N_TAPS_MAX) > sss_screen.TAP_SPACING_PX:
+        assert n == sss_screen.N_TAPS_MAX
+        return
+    assert widest_gap(n) <= sss_screen.TAP_SPACING_PX + 1e-9, (n, widest_gap(n))
+    if n > sss_screen.N_TAPS:
+        assert widest_gap(n - 2) > sss_screen.TAP_SPACING_PX, (n, widest_gap(n - 2))
+
+
+def _wax_face_scene(props):
+    """The reproducer of the banding: scenes.subsurface without its fill
+    light, so the wax cube's front face (turned from the sun) is lit only
+    by what the blur brings from its lit top; the face's pixels FACE."""
+    import scenes
+    d = scenes.subsurface()
+    del d["fill"]
+    d["integrator"] = dict({"type": "deferred", "sss": "screen_space"}, **props)
+    return mi.load_dict(d)
+
+
+#: Rows and columns of the wax cube's shadowed front face (256 x 128 film).
+FACE = (slice(50, 85), slice(140, 175))
+
+
+def _row_variation(img):
+    """Mean |I(y + 1) - I(y)| over the face / its mean: a smooth blur keeps
+    the face's own gradient, banding (stripes along x) adds to it."""
+    f = img[FACE]
+    return float(np.abs(np.diff(f, axis=0)).mean() / f.mean())
+
+
+def test_default_taps_remove_the_banding_of_wide_kernels():
+    """On the wax cube's face (d = 0.30 / s(0.9) = 0.29 at depth ~6, 128 /
+    tan 21 deg pixels per unit: d ~ 16 px) 17 taps leave gaps of 11-19 px
+    between taps where the mass is, and the blur of the lit top's edge
+    bands: measured row-to-row variation / mean 0.515 at 17 taps, 0.0741
+    at 129, 0.0677 at 255 (the face's own gradient) and the default.  The
+    default must stay within 1.25 x the 255-tap figure, and 17 taps must
+    show the banding (> 3x): a fixed 17 default fails the first.  The
+    default picks the rule's count for the scene's widest d in pixels,
+    recomputed here from the wax and marble materials (the skin's is
+    smaller) at the nearest depth of their objects."""
+    got = {k: render(_wax_face_scene(p)) for k, p in
+           (("auto", {}), (17, {"sss_taps": 17}), (255, {"sss_taps": 255}))}
+    var = {k: _row_variation(v) for k, v in got.items()}
+    print("\nrow-to-row variation / mean on the wax face: "
+          + ", ".join("%s: %.4f" % kv for kv in var.items()))
+    assert var[17] > 3.0 * var[255], var
+    assert var["auto"] < 1.25 * var[255], var
+    # the rule's count, from the widest kernel: ppu = (W / 2) / tan(fov_x / 2)
+    import scenes
+    ppu = 128 / np.tan(np.radians(21.0))
+    d_wax = 0.30 / (1.9 - 0.9 + 3.5 * 0.1 ** 2)
+    n = sss_screen.auto_taps(d_wax * ppu / 7.0)      # any depth under 7: the cap
+    assert n == sss_screen.N_TAPS_MAX and "wax" in scenes.SSS_MATERIALS
+    # (equal up to the float order of the per-pixel scatter_add's atomics)
+    np.testing.assert_allclose(got["auto"], got[255], rtol=1e-5, atol=1e-7)
 
 
 def test_one_tap_is_no_blur():

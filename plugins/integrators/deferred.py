@@ -186,8 +186,10 @@ hide_emitters      false       boolean                          camera rays see 
                                                                 nor area lights (they pass through)
 sss                none        none, screen_space,              subsurface materials (below)
                                preintegrated
-sss_taps           17          odd integer in [1, 255]          screen_space: taps of the separable
-                                                                kernel per pass (direction)
+sss_taps           0 (auto)    0, or odd integer in [1, 255]    screen_space: taps of the separable
+                                                                kernel per pass (direction); 0: chosen
+                                                                per image from the kernel's width in
+                                                                pixels (17 .. 255, below)
 sss_lut_size       64          integer in [2, 64]               preintegrated: table nodes N along
                                                                 curvature, 2 N + 1 along N.L
                                                                 (resampled; 64 = the committed 64 x 129)
@@ -220,7 +222,10 @@ perspective and orthographic sensors), gathered back per lane and
 multiplied by the albedo (the specular, none here, is never blurred).
 Budget knobs (the bench's): ``sss_taps``, the kernel's taps per pass
 (shading.sss_screen.kernel_burley_1d: the same 16 d reach, coarser cells
-with fewer taps), and ``sss_lut_size`` N, the pre-integrated table
+with fewer taps; the default 0 picks the count per image with
+shading.sss_screen.auto_taps so that taps are at most 2 pixels apart
+within 10 d: 17 on narrow kernels, up to 255 on wide ones, where a fixed
+17 leaves gaps of 10-20 pixels and the blur bands near shadow edges), and ``sss_lut_size`` N, the pre-integrated table
 resampled bilinearly to N x (2 N + 1) nodes (shading.sss_screen.
 preintegrated_lut; the defaults are the committed kernel and table).
 Measured against path_ref's random walk on a sphere of radius 2-7 mfp
@@ -574,11 +579,12 @@ class DeferredIntegrator(ADIntegrator):
         self.hide = get_bool(PLUGIN, props, "hide_emitters", False)
         self.sss = get_choice(PLUGIN, props, "sss", "none", SSS)
         from shading import sss_screen as _sss_screen
-        self.sss_taps = get_int(PLUGIN, props, "sss_taps", _sss_screen.N_TAPS, 1)
-        if self.sss_taps % 2 == 0 or self.sss_taps > _sss_screen.N_TAPS_MAX:
+        self.sss_taps = get_int(PLUGIN, props, "sss_taps", _sss_screen.N_TAPS_AUTO, 0)
+        if self.sss_taps != _sss_screen.N_TAPS_AUTO and (
+                self.sss_taps % 2 == 0 or self.sss_taps > _sss_screen.N_TAPS_MAX):
             raise ParameterError("%s: parameter 'sss_taps' = %d is out of range; allowed: odd "
-                                 "integer in [1, %d]" % (PLUGIN, self.sss_taps,
-                                                         _sss_screen.N_TAPS_MAX))
+                                 "integer in [1, %d], or 0 (auto: from the kernel's width in "
+                                 "pixels)" % (PLUGIN, self.sss_taps, _sss_screen.N_TAPS_MAX))
         self.sss_lut_size = get_int(PLUGIN, props, "sss_lut_size", _sss_screen.LUT_SIZE_MAX,
                                     _sss_screen.LUT_SIZE_MIN)
         if self.sss_lut_size > _sss_screen.LUT_SIZE_MAX:

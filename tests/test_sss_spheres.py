@@ -6,11 +6,28 @@ measured".
 Ground truth: path_ref's random walk (``method = random_walk``), fixed
 seeds.  Compared with it: ``deferred`` with ``sss`` = none, screen_space,
 preintegrated, and path_ref with ``method = burley``.  The scene: a
-sphere of radius 1 with mfp 1 / (R / mfp) (grey), albedo ALBEDO, boundary
-ior 1.4 with roughness 1 (a delta light reaches the walk only by
-next-event estimation at a rough boundary; roughness 1 keeps its noise
-low), one directional light from the upper right front, seen from the
-front at RES x RES pixels, no environment (the background is black).
+sphere of radius 1 with mfp 1 / (R / mfp) (grey), albedo ALBEDO, one
+directional light from the upper right front, seen from the front at RES
+x RES pixels, no environment (the background is black).
+
+The boundary is index-matched (ior 1, a ``null`` boundary: the walk
+samples the light at its scattering vertices), the boundary for which
+the material's ``albedo`` is defined (the white-sky albedo of a thick
+index-matched slab): there deferred's ``none`` (a Lambert of the albedo)
+is exact for a thick flat slab, so what remains is the error of each
+subsurface approximation (curvature, thin parts, the profile), not of
+the boundary.  One case, DEFAULTS_CASE, uses the material's defaults (ior
+1.4, roughness 0.3): the mismatch a user of the defaults sees, where the
+rough dielectric boundary reflects light back inside and the deferred
+methods (which know no boundary) are 1.3x too bright.
+
+The walk's noise at ior 1, with next-event estimation at its scattering
+vertices, against the former boundary (ior 1.4, roughness 1, the light
+sampled through its transmission lobe), measured at R/mfp 0.5 and 8 with
+4 renders of 256 spp: shape noise 0.016 and 0.012 against 0.076 and
+0.051, se 0.0012-0.0015 against 0.005-0.007, in about the same time
+(0.3 s and 1.1-1.6 s); so the walk here is 2048 spp (8 x 256), the
+defaults case 8192 (8 x 1024: the roughness-0.3 lobe is spikier).
 
 Two errors per method and size, both against the reference image R:
 
@@ -48,10 +65,18 @@ import pytest
 #: (a thick medium: every method converges to the surface it stands for).
 SIZES = (0.5, 2.0, 8.0, 32.0)
 ALBEDO = (0.8, 0.6, 0.4)
-IOR, ROUGHNESS = 1.4, 1.0
+#: The boundary of the size sweep: index-matched (roughness unused).
+IOR, ROUGHNESS = 1.0, 0.3
+#: The material's defaults (plugins/bsdfs/subsurface.py), at one size:
+#: (label, R/mfp, ior, roughness).
+DEFAULTS_CASE = ("8 defaults", 8.0, 1.4, 0.3)
+#: Every case: (label, R/mfp, ior, roughness).
+CASES = tuple(("%g" % s, s, IOR, ROUGHNESS) for s in SIZES) + (DEFAULTS_CASE,)
 RES = 32
 BLOCK = 2
-REF_SEEDS, REF_SPP = 4, 1024          # the walk: 4096 spp per pixel
+REF_SEEDS, REF_SPP = 8, 256           # the walk: 2048 spp per pixel
+#: Walk spp per seed where a case needs more (label: spp).
+REF_SPP_OF = {DEFAULTS_CASE[0]: 1024}
 BURLEY_SEEDS, BURLEY_SPP = 2, 512
 DEFERRED_SPP = 4
 MAX_DEPTH = 128
@@ -61,33 +86,47 @@ IRRADIANCE = 2.0
 METHODS = ("none", "screen_space", "preintegrated", "burley")
 
 #: Standard errors of the mean figure allowed (both ways).
-Z_MAX = 4.0
+#: Measured: between two independent seed sets (bases 0 and 5000) the mean
+#: figures differ by at most 3.1 se (Burley at R/mfp 0.5: 0.152 and 0.141,
+#: se from 8 renders of 256 spp: an estimate with 7 degrees of freedom),
+#: the shape figures by at most 0.39 x noise_shape (0.079 and 0.076 for
+#: every deferred method at R/mfp 32, where the error is ten times the
+#: noise and the noise moves it most); the margins are 2x those spreads.
+Z_MAX = 6.0
 #: Reference noises (rel. L1) the shape figure may move (both ways).
-#: Measured: the shape figures of two independent seed sets (bases 0 and
-#: 5000) differ by at most 0.17 x noise_shape (0.0047 for none at R/mfp 8;
-#: the reference's noise moves its distance to a biased image only to
-#: second order), the mean figures by at most 1.3 se (Burley at 0.5: 0.668
-#: and 0.688); the margins are 3x those spreads.
-SHAPE_Z = 0.5
+SHAPE_Z = 0.8
+#: The reference must resolve the figures: se and noise_shape below these
+#: (measured at ior 1: se <= 0.0013, noise <= 0.012; at the defaults, 8 x
+#: 1024 spp through the spiky roughness-0.3 lobe: se 0.010, noise 0.082-0.091).
+REF_LIMITS = {"index-matched": (0.003, 0.025), DEFAULTS_CASE[0]: (0.02, 0.12)}
 
-#: Measured (seed base 0): {size: {method: (e_mean, e_shape)}}.
+#: Measured (seed base 0): {label: {method: (e_mean, e_shape)}}.  At ior 1
+#: the light figure (sum I / sum walk, printed) is 0.99 for every method at
+#: R/mfp 32 and 0.95-0.96 at 8 (a Lambert of the albedo is exact for a thick
+#: flat slab; a sphere of 8 mfp loses a little light round its curve), and
+#: the deferred methods are too bright on thin spheres (1.13 at 2, 2.0-2.3
+#: at 0.5: the walk's light leaves through the far side, which they do not
+#: model), Burley 0.85-0.93 below 32 mfp.  At the defaults (ior 1.4,
+#: roughness 0.3) every method is 1.26-1.33x the walk: the boundary's loss.
 MEASURED = {
-    0.5: {"none": (4.7229, 0.5258), "screen_space": (4.7158, 0.4520),
-          "preintegrated": (3.9868, 0.2682), "burley": (0.6676, 0.1937)},
-    2.0: {"none": (2.2079, 0.3442), "screen_space": (2.2062, 0.2633),
-          "preintegrated": (2.0804, 0.1985), "burley": (0.8996, 0.1168)},
-    8.0: {"none": (1.9190, 0.1446), "screen_space": (1.9189, 0.1393),
-          "preintegrated": (1.9351, 0.1268), "burley": (1.1926, 0.0576)},
-    32.0: {"none": (2.1346, 0.1267), "screen_space": (2.1346, 0.1292),
-           "preintegrated": (2.1367, 0.1283), "burley": (1.4006, 0.0754)},
+    "0.5": {"none": (1.3220, 0.5579), "screen_space": (1.3204, 0.4480),
+            "preintegrated": (1.0234, 0.2537), "burley": (0.1522, 0.2614)},
+    "2": {"none": (0.1336, 0.3737), "screen_space": (0.1330, 0.2654),
+          "preintegrated": (0.0886, 0.1633), "burley": (0.1324, 0.1754)},
+    "8": {"none": (0.0490, 0.1700), "screen_space": (0.0491, 0.1387),
+          "preintegrated": (0.0438, 0.1201), "burley": (0.0710, 0.1200)},
+    "32": {"none": (0.0102, 0.0785), "screen_space": (0.0102, 0.0764),
+           "preintegrated": (0.0095, 0.0749), "burley": (0.0121, 0.0713)},
+    "8 defaults": {"none": (0.3236, 0.2243), "screen_space": (0.3236, 0.2115),
+                   "preintegrated": (0.3309, 0.1921), "burley": (0.2552, 0.1813)},
 }
 
 
-def _scene(integrator, size, method="random_walk", res=RES):
+def _scene(integrator, size, method="random_walk", res=RES, ior=IOR, roughness=ROUGHNESS):
     import mitsuba as mi
     mfp = 1.0 / size
     bsdf = {"type": "subsurface", "albedo": {"type": "rgb", "value": list(ALBEDO)},
-            "mfp": {"type": "rgb", "value": [mfp] * 3}, "ior": IOR, "roughness": ROUGHNESS,
+            "mfp": {"type": "rgb", "value": [mfp] * 3}, "ior": ior, "roughness": roughness,
             "method": method}
     return mi.load_dict({
         "type": "scene", "integrator": integrator,
@@ -125,45 +164,49 @@ def _noise(imgs):
 
 
 def measure(seed_base=0):
-    """{size: {"ref": (se, noise), method: (e_mean, e_shape, se, noise,
-    seconds)}} for every size and method; also the reference's seconds."""
+    """{label: {"ref": (se, noise, seconds), method: (e_mean, e_shape, se,
+    noise, seconds, sum I / sum R)}} for every case of CASES and method."""
     out = {}
-    for size in SIZES:
-        walk = _scene({"type": "path_ref", "max_depth": MAX_DEPTH}, size)
+    for label, size, ior, rough in CASES:
+        kw = {"ior": ior, "roughness": rough}
+        walk = _scene({"type": "path_ref", "max_depth": MAX_DEPTH}, size, **kw)
         t = time.perf_counter()
-        imgs = [_render(walk, REF_SPP, seed_base + s) for s in range(REF_SEEDS)]
+        imgs = [_render(walk, REF_SPP_OF.get(label, REF_SPP), seed_base + s)
+                for s in range(REF_SEEDS)]
         t_ref = time.perf_counter() - t
         ref = np.mean(imgs, axis=0)
         row = {"ref": _noise(imgs) + (t_ref,)}
         for m in METHODS:
             t = time.perf_counter()
             if m == "burley":
-                sc = _scene({"type": "path_ref", "max_depth": MAX_DEPTH}, size, "burley")
+                sc = _scene({"type": "path_ref", "max_depth": MAX_DEPTH}, size, "burley", **kw)
                 got = [_render(sc, BURLEY_SPP, seed_base + 1000 + s) for s in range(BURLEY_SEEDS)]
                 se, noise = _noise(got)
                 img = np.mean(got, axis=0)
             else:
-                sc = _scene({"type": "deferred", "sss": m}, size)
+                sc = _scene({"type": "deferred", "sss": m}, size, **kw)
                 img, se, noise = _render(sc, DEFERRED_SPP, seed_base), 0.0, 0.0
             secs = time.perf_counter() - t
             row[m] = (abs(img.sum() / ref.sum() - 1.0), shape_distance(img, ref), se, noise,
                       secs, img.sum() / ref.sum())
-        out[size] = row
+        out[label] = row
     return out
 
 
 def table(res):
-    lines = ["subsurface spheres vs the random walk (ior %.1f, roughness %.1f, %dx%d, walk %d spp)"
-             % (IOR, ROUGHNESS, RES, RES, REF_SEEDS * REF_SPP),
-             "%-7s %-9s %-13s %-13s %-13s %-13s" % ("R/mfp", "ref", *METHODS),
-             "%-7s %-9s %s" % ("", "se/noise", "  ".join(["mean  shape  "] * 4))]
-    for size, row in res.items():
+    lines = ["subsurface spheres vs the random walk (ior %.1f: index-matched; '%s': ior %.1f, "
+             "roughness %.1f, the material's defaults; %dx%d, walk %d spp)"
+             % (IOR, DEFAULTS_CASE[0], DEFAULTS_CASE[2], DEFAULTS_CASE[3], RES, RES,
+                REF_SEEDS * REF_SPP),
+             "%-11s %-11s %-13s %-13s %-13s %-13s" % ("R/mfp", "ref", *METHODS),
+             "%-11s %-11s %s" % ("", "se/noise", "  ".join(["mean  shape  "] * 4))]
+    for label, row in res.items():
         se, noise, _ = row["ref"]
         cells = ["%.3f %.3f  " % row[m][:2] for m in METHODS]
-        lines.append("%-7g %.3f/%.3f %s" % (size, se, noise, " ".join(cells)))
+        lines.append("%-11s %.3f/%.3f %s" % (label, se, noise, " ".join(cells)))
     lines.append("sum I / sum walk: " + "; ".join(
-        "R/mfp %g: %s" % (size, " ".join("%s %.2f" % (m, row[m][5]) for m in METHODS))
-        for size, row in res.items()))
+        "R/mfp %s: %s" % (label, " ".join("%s %.2f" % (m, row[m][5]) for m in METHODS))
+        for label, row in res.items()))
     return "\n".join(lines)
 
 
@@ -175,21 +218,22 @@ def measured():
 def test_error_table(measured, capsys):
     with capsys.disabled():
         print("\n" + table(measured))
-    for size, row in measured.items():
+    for label, row in measured.items():
         se, noise, _ = row["ref"]
-        assert se < 0.01 and noise < 0.06, (size, se, noise)   # the reference resolves
+        se_max, noise_max = REF_LIMITS.get(label, REF_LIMITS["index-matched"])
+        assert se < se_max and noise < noise_max, (label, se, noise)   # the reference resolves
 
 
-@pytest.mark.parametrize("size", SIZES)
+@pytest.mark.parametrize("label", [c[0] for c in CASES])
 @pytest.mark.parametrize("method", METHODS)
-def test_error_is_the_measured_one(measured, size, method):
-    e_mean, e_shape, se, noise = measured[size][method][:4]
-    se_ref, noise_ref, _ = measured[size]["ref"]
-    want_mean, want_shape = MEASURED[size][method]
+def test_error_is_the_measured_one(measured, label, method):
+    e_mean, e_shape, se, noise = measured[label][method][:4]
+    se_ref, noise_ref, _ = measured[label]["ref"]
+    want_mean, want_shape = MEASURED[label][method]
     tol_mean = Z_MAX * (1.0 + want_mean) * np.hypot(se_ref, se)
     tol_shape = SHAPE_Z * np.hypot(noise_ref, noise)
-    assert abs(e_mean - want_mean) < tol_mean, (size, method, e_mean, want_mean, tol_mean)
-    assert abs(e_shape - want_shape) < tol_shape, (size, method, e_shape, want_shape, tol_shape)
+    assert abs(e_mean - want_mean) < tol_mean, (label, method, e_mean, want_mean, tol_mean)
+    assert abs(e_shape - want_shape) < tol_shape, (label, method, e_shape, want_shape, tol_shape)
 
 
 # ------------------------------------------------------ the scene in scenes/ ---
@@ -248,6 +292,6 @@ if __name__ == "__main__":
                                            for m in METHODS)))
     print("}")
     print("noise: " + "; ".join(
-        "%g: ref se %.4f noise %.4f, burley se %.4f noise %.4f"
-        % (s, *row["ref"][:2], *row["burley"][2:4]) for s, row in r.items()))
+        "%s: ref se %.4f noise %.4f (%.1f s), burley se %.4f noise %.4f (%.1f s)"
+        % (s, *row["ref"], *row["burley"][2:5]) for s, row in r.items()))
     print("seconds: %.1f" % (time.perf_counter() - t0))

@@ -1,6 +1,6 @@
 """The subsurface failure maps (shading.tools.bench.sss_maps) in 'tiny'
-mode: they run, the figures and report section are written, and two
-relations that the physics fixes and a broken map would not show:
+mode: they run, the figures and report section are written, and relations
+that the physics fixes and a broken map would not show:
 
 - Burley's shape error against the walk falls as the sphere grows in mfp
   (the diffusion profile is fitted to a half-space, which a sphere of many
@@ -8,11 +8,15 @@ relations that the physics fixes and a broken map would not show:
 - screen_space and preintegrated tend to none as mfp -> 0 (the blur's
   width and the table's curvature axis are in units of d ~ mfp).
 
-Measured (tiny: 16 px, 256 spp, 4 x 4 blocks, albedo 0.8, fixed seeds):
-Burley shape 0.103 at radius 1 mfp, 0.053 at 16 (walk noise 0.080, 0.063);
-screen_space vs none 0.148 -> 0.021, preintegrated 0.423 -> 0.022.  The
-'quick' map shows the same trend with less noise: Burley 0.205 -> 0.060
-(albedo 0.95, radius 0.5 -> 8 mfp, noise 0.04-0.09).
+The map's boundary is index-matched (ior 1, where the material's albedo
+is defined), plus one cell at the material's defaults (ior 1.4, roughness
+0.3) that shows the boundary mismatch.  Measured (tiny: 16 px, 256 spp,
+4 x 4 blocks, albedo 0.8, fixed seeds): walk noise 0.014, 0.016 (it was
+0.08, 0.06 behind the former ior-1.4 roughness-1 boundary); Burley shape
+0.181 at radius 1 mfp, 0.068 at 16; screen_space vs none 0.150 -> 0.021,
+preintegrated 0.423 -> 0.022; light ratios (sum / walk's sum) none 1.82,
+0.96, Burley 0.90, 0.94; the defaults cell (radius 8 mfp, walk 1024 spp,
+noise 0.14): the deferred methods 1.22, Burley 1.10.
 """
 from __future__ import annotations
 
@@ -37,7 +41,12 @@ def test_tiny_map_runs_and_is_finite(maps):
             g = np.asarray(m[k][q])
             assert g.shape == shape and np.all(np.isfinite(g)) and np.all(g > 0), (k, q, g)
     # the walk's noise is small enough to resolve the relations below
-    assert m["noise"].max() < 0.12, m["noise"]
+    # (measured <= 0.016 behind the index-matched boundary)
+    assert m["noise"].max() < 0.04, m["noise"]
+    d = m["defaults"]
+    assert (d["ior"], d["roughness"]) == (1.4, 0.3) and d["noise"] < 0.25, d
+    for k in sss_maps.METHODS:
+        assert np.isfinite(d[k]["shape"]) and np.isfinite(d[k]["ratio"]), (k, d[k])
     assert maps["seconds"]["sphere"] < 60
 
 
@@ -51,27 +60,36 @@ def test_figures_and_report(maps, tmp_path):
     for k in sss_maps.METHODS:
         assert "### %s" % k in md
         assert "](figs/sss_%s.png)" % k in md
+    assert "### defaults: the boundary mismatch (ior 1.4, roughness 0.3)" in md
 
 
 def test_burley_improves_as_the_sphere_grows_in_mfp(maps):
-    """Shape error at radius 16 mfp below that at 1 mfp by more than the
-    walk's noise at both (measured 0.103 -> 0.053, noise 0.080 / 0.063:
-    the noise adds to both errors about equally, the gap is the model's)."""
+    """Shape error at radius 16 mfp below half that at 1 mfp (measured
+    0.181 -> 0.068, walk noise 0.014 / 0.016: the gap is the model's)."""
     m = maps["sphere"]
     e = m["burley"]["shape"][0]
-    assert e[-1] < e[0] - 0.03, e
+    assert e[-1] < 0.5 * e[0], e
 
 
 def test_light_ratios_have_the_known_signs(maps):
-    """Burley keeps albedo A behind the Fresnel boundary where the walk loses
-    light to internal reflection (path_ref's docstring: brighter at ior
-    1.4), and the Lambert stand-in of deferred has no boundary loss at all
-    (tests/test_deferred_sss.py: ~3x the walk).  Measured (tiny): Burley
-    1.75, 2.23; none 4.58, 2.98 (the walk's noise moves a ratio by ~0.1)."""
+    """Behind the index-matched boundary the Lambert stand-in of deferred
+    (none) is exact for a thick flat slab: on the sphere of 16 mfp within
+    6 % of the walk (measured 0.959; tests/test_sss_spheres.py: 0.95 at 8
+    mfp, 0.99 at 32); on the sphere of 1 mfp it is brighter than 1.5x
+    (measured 1.82: the walk's light leaves through the far side, which a
+    surface model keeps).  Burley is below the walk at both (measured 0.90,
+    0.94; the sphere test 0.85-0.93), so a map that rendered the walk twice
+    (every ratio 1) fails.  At the defaults (ior 1.4, roughness 0.3) the
+    rough dielectric keeps light inside and every deferred method is
+    brighter than the walk by more than 10 % (measured 1.22; the walk's
+    noise there moves a ratio by ~0.03)."""
     m = maps["sphere"]
-    assert np.all(m["burley"]["ratio"] > 1.4), m["burley"]["ratio"]
-    assert np.all(m["none"]["ratio"] > 2.5), m["none"]["ratio"]
-    assert np.all(m["none"]["ratio"] > m["burley"]["ratio"] + 0.5)
+    none, burley = m["none"]["ratio"][0], m["burley"]["ratio"][0]
+    assert abs(none[-1] - 1.0) < 0.06 and none[0] > 1.5, none
+    assert np.all((burley > 0.8) & (burley < 0.97)), burley
+    d = m["defaults"]
+    for k in ("none", "screen_space", "preintegrated"):
+        assert d[k]["ratio"] > 1.1, (k, d[k])
 
 
 def test_real_time_methods_tend_to_none_as_mfp_vanishes(maps):
@@ -85,7 +103,7 @@ def test_real_time_methods_tend_to_none_as_mfp_vanishes(maps):
 
 def test_preintegrated_beats_none_where_light_wraps(maps):
     """At radius 1 mfp the Lambert terminator is far from the walk's soft
-    one; pre-integration moves toward it (measured shape 0.181 vs 0.358)."""
+    one; pre-integration moves toward it (measured shape 0.150 vs 0.430)."""
     m = maps["sphere"]
     assert m["preintegrated"]["shape"][0, 0] < m["none"]["shape"][0, 0] - 0.1
 

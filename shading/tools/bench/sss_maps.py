@@ -6,9 +6,17 @@ function returning plain numbers, :func:`all_figures` to draw them and
 sized by run mode 'tiny' | 'quick' | 'full'.
 
 The map: a sphere of radius 1 made of the ``subsurface`` material (grey
-albedo A, mfp = 1 / ratio, boundary ior 1.4, roughness 1: ROUGHNESS) under one
-directional light from the side (no environment: pre-integration models
-punctual lights only), seen from the front.  Every method is measured
+albedo A, mfp = 1 / ratio, an index-matched boundary: ior 1, IOR) under
+one directional light from the side (no environment: pre-integration
+models punctual lights only), seen from the front.  Index-matched because
+the material's ``albedo`` is defined for that boundary (the white-sky
+albedo of a thick index-matched slab): there deferred's ``none`` is exact
+for a thick flat slab and what the map shows is each method's subsurface
+approximation, not the boundary.  One extra cell, DEFAULTS (labelled
+"defaults" in the report), uses the material's defaults, ior 1.4 and
+roughness 0.3: the mismatch a user of the defaults sees (the rough
+dielectric boundary reflects light back inside, which no deferred method
+models, so they are brighter than the walk).  Every method is measured
 against path_ref's random walk (the truth of the same material) over
 radius / mfp (columns, log-spaced) x albedo (rows):
 
@@ -21,14 +29,15 @@ radius / mfp (columns, log-spaced) x albedo (rows):
   2011, "Pre-Integrated Skin Shading");
 - ``none``: deferred's Lambert of the albedo.
 
-Errors are measured on the image pooled into POOL x POOL pixel blocks (the
-walk's per-pixel noise under a delta light, reached by next-event
-estimation through the rough boundary, is heavy tailed: pooling keeps the
-low-frequency light transport the methods model and averages the noise).
+Errors are measured on the image pooled into POOL x POOL pixel blocks
+(pooling keeps the low-frequency light transport the methods model and
+averages the walk's per-pixel noise; behind the index-matched boundary the
+walk samples the light at its scattering vertices, and its noise is low).
 ``shape``: rel. L1, sum |s I - W| / sum W over the blocks, with I scaled by
 s = sum W / sum I (how the light is distributed, the look); ``ratio``:
-sum I / sum W (how much light: the Lambert stand-in ignores the boundary's
-reflection and internal losses, so the deferred methods are brighter).
+sum I / sum W (how much light: near 1 on a sphere of many mfp; on thin
+spheres light leaves through the far side, which the deferred methods do
+not model, so they are brighter).
 ``noise``: the walk's own shape noise, rel. L1 between its two
 half-budget renders / 2 (the error of their mean; errors below it are not
 resolved).
@@ -53,12 +62,13 @@ WALK_SPP = {"full": 2048, "quick": 512, "tiny": 256}
 POOL = {"full": 4, "quick": 3, "tiny": 4}
 #: Camera rays per pixel of the deferred methods (as the bench's).
 DEFERRED_SPP = 4
-#: The boundary (as the bench scenes') and the light.  Roughness 1: the
-#: directional light reaches the walk only by next-event estimation through
-#: the rough boundary from inside, whose lobe at roughness 0.3 (alpha 0.09)
-#: peaks ~100x its mean; measured walk noise (shape, 16 px, 256 spp, 4 x 4
-#: blocks) 0.31-0.35 at roughness 0.3 against 0.03-0.09 at 1.
-IOR, ROUGHNESS = 1.4, 1.0
+#: The boundary (as the bench scenes'): index-matched (the roughness is
+#: unused at ior 1).  Measured walk noise: see tests/test_sss_maps.py.
+IOR, ROUGHNESS = 1.0, 0.3
+#: The extra cell at the material's defaults (the boundary mismatch): its
+#: radius / mfp, albedo, boundary, and walk spp as a multiple of the map's
+#: (next-event estimation through the roughness-0.3 boundary is spiky).
+DEFAULTS = {"ratio": 8.0, "albedo": 0.8, "ior": 1.4, "roughness": 0.3, "spp_factor": 4}
 LIGHT_DIR = (-1.0, -0.3, -0.6)
 IRRADIANCE = 3.0
 #: Reference depth (path vertices; scattering inside does not count).
@@ -76,7 +86,7 @@ def _mi():
 
 
 def sphere_scene(integrator: dict, ratio: float, albedo: float, res: int, spp: int,
-                 method: str = "random_walk"):
+                 method: str = "random_walk", ior: float = IOR, roughness: float = ROUGHNESS):
     """The map's scene: radius 1, mfp 1 / ratio, grey albedo."""
     mi = _mi()
     return mi.load_dict({
@@ -89,8 +99,8 @@ def sphere_scene(integrator: dict, ratio: float, albedo: float, res: int, spp: i
                             "rfilter": {"type": "box"}, "pixel_format": "rgb"}},
         "ball": {"type": "sphere", "radius": 1.0, "bsdf": {
             "type": "subsurface", "albedo": {"type": "rgb", "value": [albedo] * 3},
-            "mfp": {"type": "rgb", "value": [1.0 / ratio] * 3}, "ior": IOR,
-            "roughness": ROUGHNESS, "method": method}},
+            "mfp": {"type": "rgb", "value": [1.0 / ratio] * 3}, "ior": float(ior),
+            "roughness": float(roughness), "method": method}},
         "sun": {"type": "directional_light", "direction": list(LIGHT_DIR),
                 "irradiance": IRRADIANCE}})
 
@@ -112,18 +122,21 @@ def shape_error(img: np.ndarray, ref: np.ndarray) -> float:
     return float(np.abs(s * img - ref).sum() / max(ref.sum(), 1e-30))
 
 
-def cell(ratio: float, albedo: float, mode: str) -> dict:
-    """Every method's images at one (radius / mfp, albedo), pooled."""
-    res, spp, b = IMAGE[mode], WALK_SPP[mode], POOL[mode]
+def cell(ratio: float, albedo: float, mode: str, ior: float = IOR,
+         roughness: float = ROUGHNESS, spp_factor: int = 1) -> dict:
+    """Every method's images at one (radius / mfp, albedo), pooled (the
+    walk at spp_factor x the mode's spp)."""
+    res, spp, b = IMAGE[mode], WALK_SPP[mode] * int(spp_factor), POOL[mode]
     path = {"type": "path_ref", "max_depth": MAX_DEPTH}
-    halves = [pooled(_render(sphere_scene(path, ratio, albedo, res, spp // 2), SEED + k), b)
-              for k in (1, 2)]
+    kw = {"ior": ior, "roughness": roughness}
+    halves = [pooled(_render(sphere_scene(path, ratio, albedo, res, spp // 2, **kw), SEED + k),
+                     b) for k in (1, 2)]
     walk = 0.5 * (halves[0] + halves[1])
-    imgs = {"burley": _render(sphere_scene(path, ratio, albedo, res, spp // 2, "burley"),
-                              SEED + 3)}
+    imgs = {"burley": _render(sphere_scene(path, ratio, albedo, res, WALK_SPP[mode] // 2,
+                                           "burley", **kw), SEED + 3)}
     for s in ("screen_space", "preintegrated", "none"):
         imgs[s] = _render(sphere_scene({"type": "deferred", "sss": s}, ratio, albedo, res,
-                                       DEFERRED_SPP), SEED)
+                                       DEFERRED_SPP, **kw), SEED)
     out = {"walk": walk, "noise": 0.5 * shape_error(halves[0], halves[1])}
     for k, v in imgs.items():
         p = pooled(v, b)
@@ -155,6 +168,10 @@ def sss_map(mode: str = "quick", ratios=None, albedos=None) -> dict:
             for k in METHODS:
                 for q in m[k]:
                     m[k][q][i, j] = c[k][q]
+    c = cell(DEFAULTS["ratio"], DEFAULTS["albedo"], mode, DEFAULTS["ior"], DEFAULTS["roughness"],
+             DEFAULTS["spp_factor"])
+    m["defaults"] = dict(DEFAULTS, noise=c["noise"], **{
+        k: {q: v for q, v in c[k].items() if q != "image"} for k in METHODS})
     return m
 
 
@@ -223,10 +240,11 @@ def report_section(maps: dict, out_dir: str) -> str:
     m = maps.get("sphere")
     L = ["## Subsurface failure maps\n",
          "Mode %s. Produced by `shading.tools.bench.sss_maps`: a unit sphere of the "
-         "`subsurface` material (grey albedo, mfp = 1 / (radius / mfp), ior %g, roughness %g) "
-         "under one directional light, each method against path_ref's random walk. Errors on "
-         "the image pooled into blocks; shape = rel. L1 after scaling to the walk's sum, light "
-         "= sum / walk's sum.\n" % (maps["mode"], IOR, ROUGHNESS)]
+         "`subsurface` material (grey albedo, mfp = 1 / (radius / mfp), ior %g: an "
+         "index-matched boundary, for which `albedo` is defined) under one directional light, "
+         "each method against path_ref's random walk. Errors on the image pooled into blocks; "
+         "shape = rel. L1 after scaling to the walk's sum, light = sum / walk's sum.\n"
+         % (maps["mode"], IOR)]
     if not m:
         return "\n".join(L)
     L.append("%d x %d px, walk %d spp (two halves), %d x %d blocks; walk noise (shape) %.3f-%.3f."
@@ -242,4 +260,18 @@ def report_section(maps: dict, out_dir: str) -> str:
                 "%.3f / %.2f" % (m[k]["shape"][i, j], m[k]["ratio"][i, j])
                 for j in range(len(m["ratios"]))) + " |")
         L.append("\nCells: shape error / light ratio.\n")
+    dft = m.get("defaults")
+    if dft:
+        L.append("### defaults: the boundary mismatch (ior %g, roughness %g)\n"
+                 % (dft["ior"], dft["roughness"]))
+        L.append("The material's default boundary at radius %g mfp, albedo %g (walk %d spp, "
+                 "noise %.3f): the rough dielectric reflects light back inside, which no "
+                 "deferred method models; this is what a user of the defaults sees, not a "
+                 "subsurface approximation's error.\n"
+                 % (dft["ratio"], dft["albedo"], m["walk_spp"] * dft["spp_factor"],
+                    dft["noise"]))
+        L.append("| | " + " | ".join(METHODS) + " |")
+        L.append("|---|" + "---|" * len(METHODS))
+        L.append("| shape / light | " + " | ".join(
+            "%.3f / %.2f" % (dft[k]["shape"], dft[k]["ratio"]) for k in METHODS) + " |\n")
     return "\n".join(L)

@@ -2,20 +2,29 @@
 into :data:`shading.tools.bench.scenes.SCENES` on import (the last line of
 scenes.py imports this module).
 
-Every subsurface material is the ``subsurface`` BSDF at boundary ior 1.4,
-roughness 1 (a delta light reaches the walk only by next-event estimation
-at a rough boundary; path_ref has no emitter sampling at medium vertices,
-so an index-matched ior-1 boundary would leave directional light unseen).
-Roughness 1 rather than 0.3: that estimate evaluates the boundary's
-transmission lobe from inside toward the light, which at roughness 0.3
-(alpha 0.09) is spiky.  Measured on sss_sphere (48 x 36, two 256-spp
-renders): per-image relMSE between the renders 0.258 at roughness 0.3,
-0.057 at 1 (rel. L1 0.54 vs 0.21), at half the time; at 0.3 the 2048-spp
-quick reference was visibly grainy.
+Every subsurface material is the ``subsurface`` BSDF behind an
+index-matched boundary (ior 1: a ``null`` boundary, no reflection or
+refraction), the boundary for which the material's ``albedo`` is defined
+(the white-sky albedo of a thick index-matched slab).  There deferred's
+``none`` (a Lambert of the albedo) is exact for a thick flat slab, so the
+family measures the subsurface approximations themselves (curvature, thin
+parts, depth steps), not the boundary.  (Behind a rough dielectric
+boundary, ior 1.4, the walk loses light to internal reflection that no
+deferred method models: every deferred method came out 1.7-5.7x the walk
+at roughness 1, mostly the boundary's error; tests/test_sss_spheres.py
+keeps one case at the material's defaults, ior 1.4 roughness 0.3, to show
+that mismatch.)  Behind a null boundary path_ref's walk samples emitters
+at its scattering vertices (next-event estimation, validated against
+volpath), so a directional light is seen directly from inside the medium.
+Measured at 48 x 36, two 256-spp walk renders per scene, mean over pixels
+of (a - b)^2 / (m^2 + 0.01) (m their mean), against the former ior-1.4
+roughness-1 boundary: sss_sphere 0.0065 vs 0.114, sss_slab 0.0063 vs
+0.059, sss_steps 0.0069 vs 0.117 (rel. L1 0.07-0.08 vs 0.25-0.42), at
+about the same time (0.2-1.2 s).
 The reference is path_ref's random walk (the scene's own ``method``) at
 the scene's ``max_depth`` (SSS_MAX_DEPTH: scattering events inside do not
-count, boundary hits from inside do: ~60 % of the light meeting the ior-1.4
-boundary from inside is reflected back, so 32 vertices leave < 1e-5 of it).
+count, boundary hits do; at ior 1 a path crossing the boundary from inside
+leaves, so few vertices are needed; 32 as before).
 
 - ``sss_sphere``: a unit sphere, albedo (0.8, 0.6, 0.4), mfp (0.5, 0.3,
   0.15) (radius 2-7 mfp), under a directional light from the side and a
@@ -40,12 +49,14 @@ SSS_MAX_DEPTH = 32
 
 #: Bench sizes: full ~160 x 120, quick 96 x 72, tiny 24 x 18 (the test suite).
 #: Reference spp above the other families': the walk under a directional
-#: light is noisy (next-event estimation through the boundary from inside).
+#: light is noisier than a surface path tracer (each path scatters many
+#: times inside before it meets the light).
 SSS_RES = {"full": Resolution(160, 120, 4096), "quick": Resolution(96, 72, 2048),
            "tiny": Resolution(24, 18, 32)}
 
-#: The boundary of every subsurface material here (see the module notes).
-IOR, ROUGHNESS = 1.4, 1.0
+#: The boundary of every subsurface material here (see the module notes):
+#: index-matched (the roughness is unused at ior 1; the material's default).
+IOR, ROUGHNESS = 1.0, 0.3
 
 
 def subsurface(albedo, mfp, method="random_walk") -> dict:

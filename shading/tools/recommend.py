@@ -31,7 +31,10 @@ What it does, for one scene (a name of ``scenes``, an XML or glTF file, a
    per pixel, so in measured time they are slower than ``phong`` and no
    more accurate, dominated, and not rendered (the output says so, with
    the figures; a real-time renderer's would be cheaper).
-3. **Search.**  ``deferred`` starts from the cheapest option of every part;
+3. **Search.**  ``path_ref``'s ladders run first; the fastest of their
+   candidates within the tolerance bounds the rest (a deferred candidate
+   slower than it is not stepped from).  ``deferred`` starts from the
+   cheapest option of every part;
    each round measures one step up the front of each part (one part at a
    time) and keeps the step that lowers the error most, until a candidate
    meets the tolerance or no step gains :data:`MIN_GAIN`.  ``path_ref``
@@ -792,6 +795,15 @@ class Search:
                     "flip": math.inf, "relmse": math.inf, "seed": int(seed), "image": None,
                     "error": _root_cause(e)}
 
+    def bound(self) -> Optional[float]:
+        """The frame time of the fastest candidate within the tolerance so
+        far (None with a time budget or before one is found): a candidate
+        slower than it cannot be chosen."""
+        if self.time_budget is not None:
+            return None
+        times = [c["time_s"] for c in self.candidates if c["meets"]]
+        return min(times) if times else None
+
     def find(self, label: str) -> Optional[dict]:
         """A candidate or note render already made under ``label``."""
         for c in self.candidates + self.extras:
@@ -884,6 +896,13 @@ def search_deferred(S: Search, fronts: Dict[str, dict], ms_opts) -> None:
         return S.run(_deferred_label(config), settings, config["spp"], ms[0] or "as declared",
                      ms[1], config)
 
+    def beaten(c):
+        # slower than a candidate already within tolerance (path_ref's ladder
+        # runs first): it cannot be chosen, nor can any step up from it (the
+        # options of a front are ordered by cost)
+        bound = getattr(S, "bound", lambda: None)()
+        return bound is not None and c["time_s"] >= bound
+
     current = measure_at(index)
     if current.get("error"):
         return          # deferred cannot render this scene: nothing to step from
@@ -891,17 +910,19 @@ def search_deferred(S: Search, fronts: Dict[str, dict], ms_opts) -> None:
     # option gains nothing (a plateau of near-equal options on the front)
     # looks one further the next round instead of being given up
     reach = {p: 1 for p in axes}
-    while not S.done(current):
+    blocked = set()     # parts whose next option is already beaten
+    while not S.done(current) and not beaten(current):
         steps = []
         for p in axes:
-            if index[p] + reach[p] < len(axes[p]):
+            if p not in blocked and index[p] + reach[p] < len(axes[p]):
                 idx = dict(index, **{p: index[p] + reach[p]})
                 steps.append((p, idx, measure_at(idx)))
         if not steps:
             return
         if S.time_budget is None and any(S.meets(c) for _, _, c in steps):
             return
-        gaining = [(p, i, c) for p, i, c in steps if S.fits(c)
+        blocked |= {p for p, _, c in steps if beaten(c)}
+        gaining = [(p, i, c) for p, i, c in steps if S.fits(c) and not beaten(c)
                    and c[S.metric] < current[S.metric] * (1.0 - MIN_GAIN)]
         if not gaining:
             for p, _, _ in steps:
@@ -1424,8 +1445,10 @@ def recommend(scene=None, flip: Optional[float] = None, relmse: Optional[float] 
         else:
             S.scenes[(None, None)] = base
         try:
-            search_deferred(S, fronts, ms_opts)
+            # path_ref first: the fastest of its candidates within tolerance
+            # bounds the deferred search (Search.bound)
             search_path(S, ms_opts, sss_methods)
+            search_deferred(S, fronts, ms_opts)
         except KeyboardInterrupt:
             interrupted = True
         ranked = _rank(S)

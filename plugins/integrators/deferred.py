@@ -232,7 +232,14 @@ Measured against path_ref's random walk on a sphere of radius 2-7 mfp
 under a directional light (tests/test_deferred_sss.py): the light's shape
 (images scaled to the walk's sum) is off by rel. L1 0.30 (none), 0.19
 (preintegrated), 0.24 (screen_space); unscaled the images are ~3.2x the
-walk's, which loses light at its rough ior-1.4 boundary.
+walk's, which loses light at its rough ior-1.4 boundary.  Behind an index-matched
+boundary (ior 1, where the material's albedo is defined;
+tests/test_sss_spheres.py) the light is right within 1 % on a sphere of
+32 mfp and 5 % at 8 (none, screen_space, preintegrated alike), 1.1x at 2
+and 2.0-2.3x at 0.5 mfp (light the walk loses through the far side); the
+shape errors there: none 0.56 / 0.37 / 0.17 / 0.08 at R/mfp 0.5 / 2 / 8
+/ 32, screen_space 0.45 / 0.27 / 0.14 / 0.08, preintegrated 0.25 / 0.16
+/ 0.12 / 0.07.
 
 References: Karis 2013, "Real Shading in Unreal Engine 4" (split sum,
 representative point); Heitz, Dupuy, Hill & Neubelt 2016, "Real-Time

@@ -225,7 +225,8 @@ Budget knobs (the bench's): ``sss_taps``, the kernel's taps per pass
 with fewer taps; the default 0 picks the count per image with
 shading.sss_screen.auto_taps so that taps are at most 2 pixels apart
 within 10 d: 17 on narrow kernels, up to 255 on wide ones, where a fixed
-17 leaves gaps of 10-20 pixels and the blur bands near shadow edges), and ``sss_lut_size`` N, the pre-integrated table
+17 leaves gaps of 10-20 pixels and the blur bands near shadow edges),
+and ``sss_lut_size`` N, the pre-integrated table
 resampled bilinearly to N x (2 N + 1) nodes (shading.sss_screen.
 preintegrated_lut; the defaults are the committed kernel and table).
 Measured against path_ref's random walk on a sphere of radius 2-7 mfp

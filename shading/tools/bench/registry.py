@@ -411,7 +411,7 @@ _sss_path_method("path_ref_sss_walk", "random_walk",
 _sss_path_method("path_ref_sss_burley", "burley",
                  "path_ref with the Christensen-Burley (2015) diffusion profile sampled by probe "
                  "rays (King et al. 2013) in place of the walk")
-_deferred_method("deferred_sss_screen_space", "sss_taps", (3, 5, 9, 17, 33), (5, 17, 33),
+_deferred_method("deferred_sss_screen_space", "sss_taps", (3, 5, 9, 17, 33, 65, 129), (5, 17, 65),
                  {"sss": "screen_space"},
                  "deferred: separable screen-space subsurface blur (Jimenez et al. 2015) of the "
                  "diffuse irradiance, the projected Burley kernel with sss_taps taps per pass",

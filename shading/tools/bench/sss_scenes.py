@@ -47,11 +47,12 @@ from .scenes import SCENES, BenchScene, Resolution
 #: Reference depth (path vertices; see the module notes).
 SSS_MAX_DEPTH = 32
 
-#: Bench sizes: full ~160 x 120, quick 96 x 72, tiny 24 x 18 (the test suite).
-#: Reference spp above the other families': the walk under a directional
-#: light is noisier than a surface path tracer (each path scatters many
-#: times inside before it meets the light).
-SSS_RES = {"full": Resolution(160, 120, 4096), "quick": Resolution(96, 72, 2048),
+#: Bench sizes: full 296 x 222 (about 256² pixels, as the other families),
+#: quick 96 x 72, tiny 24 x 18 (the test suite).  Reference spp above the
+#: other families': the walk scatters many times inside before it meets
+#: the light (at 296 x 222 and 2048 spp the three references take about
+#: 80, 40 and 190 s on 2 cores).
+SSS_RES = {"full": Resolution(296, 222, 2048), "quick": Resolution(96, 72, 2048),
            "tiny": Resolution(24, 18, 32)}
 
 #: The boundary of every subsurface material here (see the module notes):

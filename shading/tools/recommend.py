@@ -1294,39 +1294,44 @@ def material_notes(S: Search, chosen: dict, fronts: Dict[str, dict]) -> Tuple[Li
 
     # -- subsurface: deferred's sss methods / path_ref's transport
     sss_mats = [m for m in mats if m["model"] == "subsurface"]
-    if sss_mats:
-        variants = []             # (name, candidate)
-        if deferred and "sss" in chosen["config"]:
-            for o in fronts["sss"]["options"]:
-                cfg = dict(chosen["config"], sss=o)
-                c = chosen if o == chosen["config"]["sss"] else get(
-                    _deferred_label(cfg), _deferred_settings(cfg), chosen["spp"],
-                    chosen["multiscatter"], chosen.get("ms"), cfg)
-                variants.append(("sss=%s" % o["sss"], c))
-        elif chosen["integrator"].get("type") == "path_ref":
-            declared = chosen.get("sss_method")
-            for method in ([None] + [x for x in _sss_methods(S.source) if x]):
-                label = _path_label(chosen["spp"], chosen["multiscatter"], method)
-                c = chosen if method == declared else get(
-                    label, chosen["integrator"], chosen["spp"], chosen["multiscatter"],
-                    chosen.get("ms"), chosen.get("config"), sss_method=method)
-                variants.append(("method %s" % (method or "as declared"), c))
+    groups = []                   # (prefix, base candidate, [(name, candidate)])
+    if sss_mats and dbase is not None and "sss" in (dbase.get("config") or {}):
+        variants = []
+        for o in fronts["sss"]["options"]:
+            cfg = dict(dbase["config"], sss=o)
+            c = dbase if o == dbase["config"]["sss"] else get(
+                _deferred_label(cfg), _deferred_settings(cfg), dbase["spp"],
+                dbase["multiscatter"], dbase.get("ms"), cfg)
+            variants.append(("sss=%s" % o["sss"], c))
+        groups.append((prefix, dbase, variants))
+    if sss_mats and chosen["integrator"].get("type") == "path_ref":
+        declared, variants = chosen.get("sss_method"), []
+        for method in ([None] + [x for x in _sss_methods(S.source) if x]):
+            label = _path_label(chosen["spp"], chosen["multiscatter"], method)
+            c = chosen if method == declared else get(
+                label, chosen["integrator"], chosen["spp"], chosen["multiscatter"],
+                chosen.get("ms"), chosen.get("config"), sss_method=method)
+            variants.append(("method %s" % (method or "as declared"), c))
+        groups.append(("", chosen, variants))
+    for pre, base, variants in groups:
         for m in sss_mats:
-            errs = [(name, err(c, m["weight"]), c is chosen) for name, c in variants
+            errs = [(name, err(c, m["weight"]), c is base) for name, c in variants
                     if not c.get("error")]
-            if not errs:
+            mine = [e for e in errs if e[2]]
+            if not mine:
                 continue
-            mine = [e for e in errs if e[2]][0]
+            mine = mine[0]
             best = min(errs, key=lambda e: e[1])
             verdict = ("%s is within tolerance on its pixels" % mine[0] if mine[1] <= tol
                        else "over the tolerance on its pixels")
             if best[1] < mine[1] * (1.0 - MIN_GAIN):
                 verdict += "; %s is more accurate here" % best[0]
-            text = "%s: subsurface %s: %s" % (
-                _ms_text(m), ", ".join("%s %s %.3g%s" % (name, metric, e, " (chosen)" if ch
-                                                         else "") for name, e, ch in errs),
-                verdict)
+            text = "%s%s: subsurface %s: %s" % (
+                pre, _ms_text(m), ", ".join("%s %s %.3g%s" % (name, metric, e, " (chosen)"
+                                                              if ch else "")
+                                            for name, e, ch in errs), verdict)
             notes.append({"material": m["label"], "model": m["model"], "feature": "sss",
+                          "of": "chosen" if base is chosen else base["label"],
                           "chosen": mine[0], "errors": {name: e for name, e, _ in errs},
                           "keep": mine[1] <= tol, "error_chosen": mine[1],
                           "pixels": m["pixels"], "text": text})

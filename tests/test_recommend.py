@@ -202,7 +202,8 @@ def test_json_keys_and_integrator_loads(mi, env_result):
         approx, exact = n["error_chosen"], n["error_switched"]
         if n["chosen"].startswith("Monte Carlo"):
             approx, exact = exact, approx
-        assert n["needs_exact"] == (approx > TOL and exact < approx * (1 - rec.MIN_GAIN))
+        assert n["needs_exact"] == (approx > TOL and exact < approx * (1 - rec.MIN_GAIN)
+                                    and approx - exact > rec.NOTE_MIN_CHANGE * TOL)
     # no subsurface material, no sss part, no sss candidate
     assert "sss" not in saved["parts"] and not any("sss" in x["label"] for x in c)
     assert saved["reference"]["variant"] == "llvm_ad_rgb"

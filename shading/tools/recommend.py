@@ -1121,6 +1121,17 @@ def _deferred_settings(config: dict) -> dict:
     return settings
 
 
+#: A feature's change of a material's error counts in a note when it
+#: exceeds this fraction of the tolerance (and MIN_GAIN of the error): a
+#: smaller one is within the two renders' noise difference and invisible.
+NOTE_MIN_CHANGE = 0.1
+
+
+def _changes(worse: float, better: float, tol: float) -> bool:
+    """Whether ``better`` is lower than ``worse`` by a change that counts."""
+    return better < worse * (1.0 - MIN_GAIN) and worse - better > NOTE_MIN_CHANGE * tol
+
+
 #: Samples of the Monte Carlo alternative a note prefers when none was
 #: rendered in the search (the built-in fronts' middle rung).
 NOTE_MC_SAMPLES = 16
@@ -1223,14 +1234,14 @@ def material_notes(S: Search, chosen: dict, fronts: Dict[str, dict]) -> Tuple[Li
             e_c, e_s = err(chosen, weight), err(c, weight)
             diff = masked_error(metric, c["image"], chosen["image"], weight)
             if on:
-                keep = e_s > tol and e_s > e_c * (1.0 + MIN_GAIN)
+                keep = e_s > tol and _changes(e_s, e_c, tol)
                 text = ("%s (metallic %s, roughness %s): multiscatter changes %s on its pixels "
                         "by %.3g (%.3g with it, %.3g without): %s" % (
                             pm.label, pm.metallic, pm.roughness, metric, e_s - e_c, e_c, e_s,
                             "keep it" if keep else "drop it (within tolerance without)"
                             if e_s <= tol else "drop it (no gain)"))
             else:
-                keep = e_c > tol and e_s < e_c * (1.0 - MIN_GAIN)
+                keep = e_c > tol and _changes(e_c, e_s, tol)
                 text = ("%s (metallic %s, roughness %s): multiscatter would change %s on its "
                         "pixels by %+.3g (%.3g without, %.3g with): %s" % (
                             pm.label, pm.metallic, pm.roughness, metric, e_s - e_c, e_c, e_s,
@@ -1272,7 +1283,7 @@ def material_notes(S: Search, chosen: dict, fronts: Dict[str, dict]) -> Tuple[Li
             approx_txt, exact_txt = ((_method_text(part, alt), _method_text(part, opt))
                                      if exact else (_method_text(part, opt),
                                                     _method_text(part, alt)))
-            needs = approx_err > tol and exact_err < approx_err * (1.0 - MIN_GAIN)
+            needs = approx_err > tol and _changes(approx_err, exact_err, tol)
             if not needs and approx_err <= tol:
                 verdict = "%s is within tolerance" % approx_txt
             elif not needs:
@@ -1324,7 +1335,7 @@ def material_notes(S: Search, chosen: dict, fronts: Dict[str, dict]) -> Tuple[Li
             best = min(errs, key=lambda e: e[1])
             verdict = ("%s is within tolerance on its pixels" % mine[0] if mine[1] <= tol
                        else "over the tolerance on its pixels")
-            if best[1] < mine[1] * (1.0 - MIN_GAIN):
+            if _changes(mine[1], best[1], tol):
                 verdict += "; %s is more accurate here" % best[0]
             text = "%s%s: subsurface %s: %s" % (
                 pre, _ms_text(m), ", ".join("%s %s %.3g%s" % (name, metric, e, " (chosen)"

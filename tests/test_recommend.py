@@ -298,6 +298,26 @@ def test_pareto_front_drops_dominated():
     assert [o["ibl_diffuse"] for o in f["options"]] == ["sh", "mc"]
 
 
+def test_sss_front_read_from_the_bench_family():
+    """The subsurface part reads the bench's "subsurface" family: its
+    deferred methods' settings (with their knob) on the front, a dominated
+    one left out, and the source says results.csv."""
+    from shading.tools import recommend as rec
+    from shading.tools.bench import registry as reg
+    rows = [{"family": reg.SUBSURFACE, "method": "deferred_sss_none", "budget": "17",
+             "time_s": 0.010, "flip": 0.50, "relmse": 1.0},
+            {"family": reg.SUBSURFACE, "method": "deferred_sss_preintegrated", "budget": "16",
+             "time_s": 0.012, "flip": 0.40, "relmse": 1.0},
+            {"family": reg.SUBSURFACE, "method": "deferred_sss_screen_space", "budget": "17",
+             "time_s": 0.050, "flip": 0.45, "relmse": 1.0},
+            {"family": reg.SUBSURFACE, "method": "path_ref_sss_walk", "budget": "4",
+             "time_s": 0.020, "flip": 0.01, "relmse": 0.1}]
+    f = rec.part_fronts(["sss"], rows, "flip")["sss"]
+    assert f["options"] == [{"sss": "none", "sss_taps": 17},
+                            {"sss": "preintegrated", "sss_lut_size": 16}]
+    assert "results.csv" in f["source"] and f["all_options"] == 3
+
+
 def test_multiscatter_switched_per_material(mi):
     """The rebuilt scene really has Kulla-Conty on exactly the materials
     asked for (pbr reports its flag in its description), from a dict and

@@ -155,17 +155,14 @@ PART_KEYS = {
     "area": ("area", "ltc_size", "area_samples"),
     "shadows": ("shadows", "shadow_map_res", "pcf_kernel"),
     "ao": ("ao", "ao_samples", "ao_slices", "ao_radius"),
-    "sss": ("sss",),
+    "sss": ("sss", "sss_taps", "sss_lut_size"),
     "frequency": ("shading",),
 }
 
-#: Family of the subsurface part (the bench has no such family yet, so its
-#: options always come from :data:`BUILTIN_FRONTS`).
-SUBSURFACE = "subsurface scattering"
-
-#: Bench family of each part.
+#: Bench family of each part (the subsurface part reads the bench's
+#: "subsurface" family: deferred_sss_none / _preintegrated / _screen_space).
 PART_FAMILY = {"environment": reg.IBL, "area": reg.AREA, "shadows": reg.SHADOWS,
-               "ao": reg.AO, "sss": SUBSURFACE, "frequency": reg.FREQUENCY}
+               "ao": reg.AO, "sss": reg.SUBSURFACE, "frequency": reg.FREQUENCY}
 
 #: The shading-frequency family's bench methods and the ``shading`` value
 #: each measures (their budget is the tessellation of the bench's spheres,

@@ -368,7 +368,8 @@ def test_environment_recognised_and_unknown_emitter_is_a_clear_error():
     d, _ = describe_all({"c": {"type": "constant", "sampling_weight": 3.0}})
     assert d["c"] == {"type": "environment", "emitter": d["c"]["emitter"],
                       "sampling_weight": 3.0}
-    scene = mi.load_dict({"type": "scene", "mitsuba_point": {"type": "point"}})
-    with pytest.raises(TypeError, match=r"emitter 'mitsuba_point' has no description; "
+    bmp = {"type": "bitmap", "bitmap": mi.Bitmap(np.ones((2, 2, 3), np.float32))}
+    scene = mi.load_dict({"type": "scene", "projector": {"type": "projector", "irradiance": bmp}})
+    with pytest.raises(TypeError, match=r"emitter 'projector' has no description; "
                                         r"allowed: point_light"):
         describe(scene.emitters()[0])

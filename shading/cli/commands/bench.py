@@ -46,9 +46,9 @@ def add_arguments(parser):
     parser.add_argument("--tol", type=float, default=None,
                         help="error tolerance of the recommendation (default: flip 0.05, relmse 0.01)")
     parser.add_argument("--no-stability", action="store_true",
-                        help="skip the stability maps and the image-based-lighting, "
-                             "area-light and real-time (shadows, AO, shading frequency) "
-                             "failure maps")
+                        help="skip the stability maps and every family's failure maps "
+                             "(image-based lighting, area lights, shadows, AO, shading "
+                             "frequency, subsurface)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--variant", default="llvm_ad_rgb", help="Mitsuba variant (default %(default)s)")
     parser.add_argument("--executor", choices=("local", "ray"), default="local",

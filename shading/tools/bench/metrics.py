@@ -14,7 +14,17 @@
 """
 from __future__ import annotations
 
+import os
+
 import numpy as np
+
+#: FLIP (flip-evaluator) runs on OpenMP, whose threads spin after each call
+#: by default and then fight Dr.Jit's for the cores: measured on 2 cores, a
+#: 16x16 FLIP took 0.15 s that way and 0.3 ms with passive waiting (256x256:
+#: 0.20 -> 0.17 s).  Set before flip-evaluator loads libgomp (this module
+#: imports it on first use; the bench and ``recommend`` both measure through
+#: here); a user's own setting wins.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 #: relMSE regulariser: keeps near-black reference pixels from dominating
 #: (the value Rousselle et al. use).

@@ -53,13 +53,6 @@ from .registry import METHODS, Method, material_dict, material_error, registered
 from .scenes import BenchScene, scenes_for
 from . import whole_frame  # registers the whole-frame family
 
-#: FLIP (flip-evaluator) runs on OpenMP, whose threads spin after each call
-#: by default and then fight Dr.Jit's for the cores: measured on 2 cores, a
-#: 16x16 FLIP took 0.15 s that way and 0.3 ms with passive waiting (256x256:
-#: 0.20 -> 0.17 s).  Set before flip-evaluator loads libgomp (metrics imports
-#: it on first use); a user's own setting wins.
-os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
-
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))))
 
 #: Warm repeats per (scene, method, budget), by run mode.

@@ -1310,7 +1310,9 @@ def material_notes(S: Search, chosen: dict, fronts: Dict[str, dict]) -> Tuple[Li
             c = dbase if o == dbase["config"]["sss"] else get(
                 _deferred_label(cfg), _deferred_settings(cfg), dbase["spp"],
                 dbase["multiscatter"], dbase.get("ms"), cfg)
-            variants.append(("sss=%s" % o["sss"], c))
+            knobs = ", ".join("%s %s" % (k, v) for k, v in o.items()
+                              if k != "sss" and not (o["sss"] == "none" and k == "sss_taps"))
+            variants.append(("sss=%s%s" % (o["sss"], " (%s)" % knobs if knobs else ""), c))
         groups.append((prefix, dbase, variants))
     if sss_mats and chosen["integrator"].get("type") == "path_ref":
         declared, variants = chosen.get("sss_method"), []

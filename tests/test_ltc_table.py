@@ -289,7 +289,7 @@ def test_rough_normal_view_is_a_cosine(geometry):
     github.com/selfshadow/ltc_code fit/results/ltc.inc, height-correlated)."""
     a, b, c, d = [float(np.array(v)[0]) for v in L.ltc_inverse(Float(1.0), Float(1.0), geometry)]
     assert a == pytest.approx(c, rel=1e-4) and abs(b) < 1e-6 and abs(d) < 1e-6
-    assert 1.0 / a == pytest.approx(1.128132, rel=2e-3)          # measured 1.4e-4
+    assert 1.0 / a == pytest.approx(1.128132, rel=5e-4)          # measured 1.4e-4
 
 
 def _peak(abcd, center, scale, n=161):

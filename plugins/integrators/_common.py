@@ -11,6 +11,7 @@ from __future__ import annotations
 import warnings
 
 import drjit as dr
+import numpy as np
 
 from plugins.common import ParameterError
 
@@ -54,14 +55,11 @@ def finite(x):
     return dr.select(dr.isfinite(x), x, 0.0)
 
 
-def get_int(plugin, props, name, default, lo):
-    """An integer property >= lo (a float with an integer value is accepted),
-    with one-line errors naming ``plugin``; lo = -1 is documented as
-    'infinite'."""
-    if name not in props:
-        return default
-    value = props.get(name)
-    if isinstance(value, bool) or not isinstance(value, int):
+def check_int(plugin, name, value, lo):
+    """``value`` as an integer >= lo (a float with an integer value, or a
+    numpy integer, is accepted), with one-line errors naming ``plugin`` and
+    the parameter; lo = -1 is documented as 'infinite'."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
         if isinstance(value, float) and value.is_integer():
             value = int(value)
         else:
@@ -71,7 +69,15 @@ def get_int(plugin, props, name, default, lo):
         raise ParameterError("%s: parameter '%s' = %d is out of range; allowed: "
                              "integer >= %d%s" % (plugin, name, value, lo,
                                                   " (-1 = infinite)" if lo == -1 else ""))
-    return value
+    return int(value)
+
+
+def get_int(plugin, props, name, default, lo):
+    """The integer property ``name`` of ``props`` (``default`` when absent),
+    checked by check_int."""
+    if name not in props:
+        return default
+    return check_int(plugin, name, props.get(name), lo)
 
 
 def scene_has_emissive_bsdf(scene) -> bool:

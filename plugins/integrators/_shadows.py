@@ -116,6 +116,7 @@ import mitsuba as mi
 import numpy as np
 
 from plugins.common import ParameterError, check_range
+from plugins.integrators._common import check_int
 from shading import shadowmap as sm
 from shading import shadow_volume as sv
 
@@ -156,19 +157,6 @@ class OpenMeshWarning(UserWarning):
 #  Options
 # --------------------------------------------------------------------------
 
-def _int_option(name, value, lo):
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        if isinstance(value, float) and value.is_integer():
-            value = int(value)
-        else:
-            raise ParameterError("%s: parameter '%s' = %r must be an integer >= %d"
-                                 % (PLUGIN, name, value, lo))
-    if value < lo:
-        raise ParameterError("%s: parameter '%s' = %d is out of range; allowed: integer >= %d"
-                             % (PLUGIN, name, value, lo))
-    return int(value)
-
-
 def check_options(options) -> dict:
     """The options with defaults filled in, validated (one-line errors)."""
     unknown = [k for k in options if k not in DEFAULTS]
@@ -178,13 +166,13 @@ def check_options(options) -> dict:
                                 ", ".join(repr(k) for k in unknown), ", ".join(sorted(DEFAULTS))))
     o = dict(DEFAULTS)
     o.update(options)
-    o["shadow_map_res"] = _int_option("shadow_map_res", o["shadow_map_res"], 2)
-    o["pcf_kernel"] = _int_option("pcf_kernel", o["pcf_kernel"], 1)
+    o["shadow_map_res"] = check_int(PLUGIN, "shadow_map_res", o["shadow_map_res"], 2)
+    o["pcf_kernel"] = check_int(PLUGIN, "pcf_kernel", o["pcf_kernel"], 1)
     if o["pcf_kernel"] % 2 == 0:
         raise ParameterError("%s: parameter 'pcf_kernel' = %d must be odd; allowed: odd "
                              "integer >= 1" % (PLUGIN, o["pcf_kernel"]))
-    o["pcss_search"] = _int_option("pcss_search", o["pcss_search"], 1)
-    o["pcss_samples"] = _int_option("pcss_samples", o["pcss_samples"], 1)
+    o["pcss_search"] = check_int(PLUGIN, "pcss_search", o["pcss_search"], 1)
+    o["pcss_samples"] = check_int(PLUGIN, "pcss_samples", o["pcss_samples"], 1)
     for name in ("shadow_bias", "slope_bias", "normal_offset"):
         o[name] = float(o[name])
         check_range(PLUGIN, name, o[name], 0.0, None)
@@ -680,7 +668,7 @@ class ContactShadows:
         from shading.ao import gbuffer_to_view
         check_range(PLUGIN, "contact_length", contact_length, 1e-12, None)
         check_range(PLUGIN, "thickness", thickness, 1e-12, None)
-        self.steps = _int_option("contact_steps", contact_steps, 1)
+        self.steps = check_int(PLUGIN, "contact_steps", contact_steps, 1)
         self.length, self.thickness = float(contact_length), float(thickness)
         if isinstance(sensor, int):
             sensor = scene.sensors()[sensor]

@@ -15,6 +15,14 @@ import os
 
 import numpy as np
 
+#: Where the committed tables live: ``shading/data``.
+DATA_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "data")
+
+
+def data_path(name: str) -> str:
+    """The committed file of table ``name``: ``shading/data/<name>.npz``."""
+    return os.path.join(DATA_DIR, name + ".npz")
+
 
 def save_npz(data: dict, path: str) -> None:
     """Write ``data`` (arrays, plus a JSON-able ``meta`` dict) as a compressed

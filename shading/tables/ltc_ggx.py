@@ -118,13 +118,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 import time
 
 import numpy as np
 
-from . import load_npz, save_npz
+from . import data_path, load_npz, save_npz
 
 #: Table resolution along roughness and mu (the usual 64 x 64 of the
 #: reference implementation; a consumer may resample it, shading.ltc).
@@ -196,8 +195,7 @@ CHECK_RTOL = 1e-3
 MATRIX_FIELDS = ("a", "b", "c", "d")
 ERROR_FIELDS = ("l1", "lost")
 
-DATA_PATH = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
-                         "data", "ltc_ggx.npz")
+DATA_PATH = data_path("ltc_ggx")
 
 #: How shading.lut reads the file (stored as meta["lookup"]): nodes uniform
 #: in roughness and in sqrt(1 - mu) (range [1, 0] with the sqrt transform).

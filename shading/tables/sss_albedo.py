@@ -42,12 +42,11 @@ omega to its HG parameter g by the similarity relation (shading.sss).
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 
 import numpy as np
 
-from . import check_or_save
+from . import check_or_save, data_path
 
 #: Table nodes on the albedo axis (linear interpolation error for this size
 #: is stored in the file; it is below 1e-5 in albedo).
@@ -70,8 +69,7 @@ H_MAX_ITER = 2000
 #: h0 = 0.90 after 20000 iterations instead of 2); d = 1/2 converges in 40.
 H_DAMPING = 0.5
 
-DATA_PATH = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
-                         "data", "sss_albedo.npz")
+DATA_PATH = data_path("sss_albedo")
 
 LOOKUP = {"axes": {"albedo": {"transform": "linear", "range": [0.0, 1.0]}},
           "fields": {"s": ["albedo"]}}

@@ -31,13 +31,12 @@ pi (the Lambert value is 1; not conserved by the ring model).
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 
 import numpy as np
 from scipy import special
 
-from . import check_or_save
+from . import check_or_save, data_path
 
 #: Largest curvature in units of 1/d (radius d/4: the ring is wholly blurred).
 KD_MAX = 4.0
@@ -51,8 +50,7 @@ N_COS = 129
 #: turns the log singularity of K0 into t^3 log t).
 N_RING = 1024
 
-DATA_PATH = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
-                         "data", "sss_preintegrated.npz")
+DATA_PATH = data_path("sss_preintegrated")
 
 LOOKUP = {"axes": {"curvature_d": {"transform": "sqrt", "range": [0.0, KD_MAX]},
                    "cos_nl": {"transform": "linear", "range": [-1.0, 1.0]}},

@@ -176,6 +176,22 @@ def _attached_emitter_sample(scene, ref, ds, em_weight, sample_em, active):
             dr.select(delta_em, dr.replace_grad(ds.d, ds_att.d), ds.d))
 
 
+def _sample_emitter(scene, ref, sample_em, active, ad):
+    """Emitter sampling at ``ref`` (a surface or a scattering vertex) without
+    visibility: the caller casts the shadow ray only where the contribution
+    is non-zero.  In the differential modes (``ad``) the weight and direction
+    are made attached by _attached_emitter_sample.  Returns (ds, em_weight,
+    d_em, active where ds.pdf != 0)."""
+    ds, em_weight = scene.sample_emitter_direction(ref, sample_em, False, active)
+    active = active & (ds.pdf != 0)
+    d_em = ds.d
+    if ad:
+        with dr.resume_grad():
+            em_weight, d_em = _attached_emitter_sample(scene, ref, ds, em_weight,
+                                                       sample_em, active)
+    return ds, em_weight, d_em, active
+
+
 #: Most probe-ray intersections kept per Burley probe (King et al. 2013):
 #: hits beyond this along one probe segment are not found (a shape folded
 #: more than 8 times within 27 d).
@@ -451,14 +467,7 @@ class PathRefIntegrator(RBIntegrator):
             # surface or outside the BSDF's support).
             active_em = active_next & mi.has_flag(bsdf.flags(), mi.BSDFFlags.Smooth)
             sample_em = sampler.next_2d()
-            ds, em_weight = scene.sample_emitter_direction(si, sample_em, False, active_em)
-            active_em &= ds.pdf != 0
-            d_em = ds.d
-
-            if dr.hint(ad, mode="scalar"):
-                with dr.resume_grad():
-                    em_weight, d_em = _attached_emitter_sample(scene, si, ds, em_weight,
-                                                               sample_em, active_em)
+            ds, em_weight, d_em, active_em = _sample_emitter(scene, si, sample_em, active_em, ad)
 
             # ---------------- BSDF evaluation and direction sampling -------------
             sample_1 = sampler.next_1d()
@@ -506,13 +515,7 @@ class PathRefIntegrator(RBIntegrator):
                 it_sc.time = ray.time
                 it_sc.wavelengths = ray.wavelengths
                 nee_sc = scatter & matched & (depth + 1 < self.max_depth)
-                ds_sc, em_sc = scene.sample_emitter_direction(it_sc, sample_em, False, nee_sc)
-                nee_sc &= ds_sc.pdf != 0
-                d_sc = ds_sc.d
-                if dr.hint(ad, mode="scalar"):
-                    with dr.resume_grad():
-                        em_sc, d_sc = _attached_emitter_sample(scene, it_sc, ds_sc, em_sc,
-                                                               sample_em, nee_sc)
+                ds_sc, em_sc, d_sc, nee_sc = _sample_emitter(scene, it_sc, sample_em, nee_sc, ad)
                 ray_sc = mi.Ray3f(p_scatter, ds_sc.d, ray.time, ray.wavelengths)
                 pi_sc = scene.ray_intersect_preliminary(ray_sc, coherent=False, active=nee_sc)
                 si_sc = pi_sc.compute_surface_interaction(ray_sc, mi.RayFlags.Minimal,

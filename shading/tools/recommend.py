@@ -247,6 +247,17 @@ def _number(v) -> Optional[float]:
     return None
 
 
+def _xml_value(el, defaults, cast):
+    """``cast`` of an XML element's ``value``, a ``$name`` read from the
+    file's ``<default>``s; None where it does not parse."""
+    v = el.get("value", "")
+    v = defaults.get(v[1:], v) if v.startswith("$") else v
+    try:
+        return cast(v)
+    except ValueError:
+        return None
+
+
 @dataclass
 class PbrMaterial:
     """One pbr BSDF of the scene (in the order of its source)."""
@@ -376,12 +387,7 @@ class SceneSource:
             for integ in self.xml.getroot().iter("integrator"):
                 for c in integ:
                     if c.get("name") == "max_depth":
-                        v = c.get("value", "")
-                        v = defaults.get(v[1:], v) if v.startswith("$") else v
-                        try:
-                            return int(v)
-                        except ValueError:
-                            return None
+                        return _xml_value(c, defaults, int)
         if self.kind == "dict":
             integ = self.dict.get("integrator")
             if isinstance(integ, dict) and isinstance(integ.get("max_depth"), int):
@@ -412,12 +418,7 @@ class SceneSource:
             def value(el, name):
                 for c in el:
                     if c.get("name") == name and c.tag == "float":
-                        v = c.get("value", "")
-                        v = defaults.get(v[1:], v) if v.startswith("$") else v
-                        try:
-                            return float(v)
-                        except ValueError:
-                            return None
+                        return _xml_value(c, defaults, float)
                 return 0.0 if name == "metallic" else 0.5  # pbr's defaults
             return [PbrMaterial(label, value(el, "metallic"), value(el, "roughness"))
                     for el, label in self._pbr_nodes_xml(self.xml.getroot())]
@@ -473,7 +474,6 @@ def describe_scene(scene, declared_depth: Optional[int] = None) -> dict:
     them only) and how many are ``subsurface`` (identified as deferred
     does, by the attributes sss_sigma_t and albedo); its integrator's
     max_depth (else ``declared_depth``, else 8)."""
-    import mitsuba as mi
     env = area = punctual = 0
     for e in scene.emitters():
         if e.is_environment():
@@ -741,7 +741,7 @@ def load_reference(source: SceneSource, scene, integrator_dict: dict, ref_spp: i
                 noise_flip=noise["flip"], noise_relmse=noise["relmse"],
                 converged=not noisy() if noise_target else None,
                 noise_target=noise_target)
-    return image.astype(np.float32), info
+    return image, info
 
 
 # ---------------------------------------------------------------------------
@@ -792,6 +792,13 @@ class Search:
                     "flip": math.inf, "relmse": math.inf, "seed": int(seed), "image": None,
                     "error": _root_cause(e)}
 
+    def _record(self, label, integrator, spp, ms_label, ms, config, sss_method, repeats,
+                seed) -> dict:
+        """One configuration rendered and measured: its settings and errors."""
+        m = self._measure(ms, sss_method, integrator, spp, repeats, seed)
+        return dict(label=label, integrator=dict(integrator), spp=int(spp),
+                    multiscatter=ms_label, ms=ms, config=config, sss_method=sss_method, **m)
+
     def bound(self) -> Optional[float]:
         """The frame time of the fastest candidate within the tolerance so
         far (None with a time budget or before one is found): a candidate
@@ -814,9 +821,8 @@ class Search:
             if c["label"] == label:
                 return c
         self.bar.set_description(label[:60])
-        m = self._measure(ms, sss_method, integrator, spp, self.repeats, CANDIDATE_SEED)
-        c = dict(label=label, integrator=dict(integrator), spp=int(spp),
-                 multiscatter=ms_label, ms=ms, config=config, sss_method=sss_method, **m)
+        c = self._record(label, integrator, spp, ms_label, ms, config, sss_method,
+                         self.repeats, CANDIDATE_SEED)
         c["meets"] = self.meets(c)
         self.candidates.append(c)
         self.bar.update(1)
@@ -830,9 +836,7 @@ class Search:
         if c is not None:
             return c
         self.bar.set_description(("note " + label)[:60])
-        m = self._measure(ms, sss_method, integrator, spp, 0, seed)
-        c = dict(label=label, integrator=dict(integrator), spp=int(spp), multiscatter=ms_label,
-                 ms=ms, config=config, sss_method=sss_method, **m)
+        c = self._record(label, integrator, spp, ms_label, ms, config, sss_method, 0, seed)
         self.extras.append(c)
         self.bar.update(1)
         return c

@@ -150,15 +150,24 @@ def ao_image(scene, sensor, method, radius, samples=16, slices=4, steps=8, thick
     return ao, gb
 
 
-def ao_at(ao, pos, film):
-    """The value of the AO image ``ao`` (from :func:`ao_image`) for samples
-    at film positions ``pos`` (mi.Point2f/Vector2f in film pixels, crop
-    offset included, as ``ADIntegrator.sample_rays`` returns them): the
-    pixel each position falls in; samples outside the crop window get 1."""
+def pixel_index(pos, film):
+    """The row-major index into a crop-window image of the pixel each film
+    position ``pos`` (mi.Point2f/Vector2f in film pixels, crop offset
+    included, as ``ADIntegrator.sample_rays`` returns them) falls in, and
+    whether it falls inside the crop window: (idx UInt32, inside Bool);
+    outside lanes get a clamped, valid index."""
     w, h = (int(v) for v in film.crop_size())
     off = mi.ScalarVector2f(film.crop_offset())
     x = dr.floor(pos[0] - off[0])
     y = dr.floor(pos[1] - off[1])
     inside = (x >= 0) & (y >= 0) & (x < w) & (y < h)
     idx = mi.UInt32(dr.clip(y, 0, h - 1)) * w + mi.UInt32(dr.clip(x, 0, w - 1))
+    return idx, inside
+
+
+def ao_at(ao, pos, film):
+    """The value of the AO image ``ao`` (from :func:`ao_image`) for samples
+    at film positions ``pos`` (see :func:`pixel_index`): the pixel each
+    position falls in; samples outside the crop window get 1."""
+    idx, inside = pixel_index(pos, film)
     return dr.select(inside, dr.gather(mi.Float, ao, idx, inside), 1.0)

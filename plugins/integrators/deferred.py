@@ -910,11 +910,8 @@ class DeferredIntegrator(ADIntegrator):
         film = sensor.film()
         cam = _ss.camera_from_sensor(sensor, PLUGIN)
         w, h = (int(v) for v in film.crop_size())
-        off = mi.ScalarVector2f(film.crop_offset())
-        x = dr.floor(self._pixel[0] - off[0])
-        y = dr.floor(self._pixel[1] - off[1])
-        inside = sub & (x >= 0) & (y >= 0) & (x < w) & (y < h)
-        idx = mi.UInt32(dr.clip(y, 0, h - 1)) * w + mi.UInt32(dr.clip(x, 0, w - 1))
+        idx, inside = _ss.pixel_index(self._pixel, film)
+        inside &= sub
 
         # ------------- Per-pixel diffuse radiance of the subsurface lanes -------
         acc = dr.zeros(mi.Color3f, w * h)
@@ -933,11 +930,7 @@ class DeferredIntegrator(ADIntegrator):
             alb_c = mi.Color3f(bsdf_c.eval_attribute_3("albedo", si_c, sub_c))
             mfp_c = dr.select(sub_c, mfp_c, 1.0)         # off the material: unused, finite
             depth = cam.to_view(si_c.p)[2]
-        sx, sy, sz = cam.scale
-        if cam.orthographic:
-            ppu = 0.5 * cam.film_size[0] / min(sx, sy)
-        else:                   # pixels per unit at view depth 1 (ScreenCamera.pixels_per_unit)
-            ppu = 0.5 * cam.film_size[0] * sz / (min(sx, sy) * cam.tan_half_fov_x)
+        ppu = cam.pixels_per_unit(1.0)      # at view depth 1 (blur_diffuse divides by depth)
         blurred = blur_diffuse(img, depth, sub_c, mfp_c, ppu, width=w, height=h,
                                albedo_rgb=alb_c, perspective=not cam.orthographic,
                                n_taps=self.sss_taps)

@@ -265,18 +265,25 @@ def test_albedo_zero_and_one_finite():
     assert imgs[0.0][disc_mask(8)].mean() < 0.2 < imgs[1.0][disc_mask(8)].mean()
 
 
-def _slab_scene(albedo, mu, size=20.0, res=6):
+def _slab(bsdf, mu, size, half, res):
+    """A cube slab (half-widths size, half, size) of ``bsdf`` under a uniform
+    sky of radiance 1, its top face (y = half) seen by an orthographic
+    camera (1 x 1 wide) at incidence mu."""
     sin = np.sqrt(1 - mu * mu)
     up = [0, 0, -1] if mu == 1.0 else [0, 1, 0]
     return mi.load_dict({
         "type": "scene", "integrator": {"type": "path_ref"},
         "sensor": {"type": "orthographic", "film": _film(res), "sampler": {"type": "independent"},
                    "to_world": mi.ScalarTransform4f().look_at(
-                       origin=[0, size + 10 * mu, 10 * sin], target=[0, size, 0], up=up)
+                       origin=[0, half + 10 * mu, 10 * sin], target=[0, half, 0], up=up)
                    @ mi.ScalarTransform4f().scale([0.5, 0.5, 1])},
         "env": {"type": "constant", "radiance": {"type": "rgb", "value": 1.0}},
-        "slab": {"type": "cube", "to_world": mi.ScalarTransform4f().scale(size),
-                 "bsdf": subsurface(albedo=albedo, mfp=1.0, ior=1.0)}})
+        "slab": {"type": "cube", "to_world": mi.ScalarTransform4f().scale([size, half, size]),
+                 "bsdf": bsdf}})
+
+
+def _slab_scene(albedo, mu, size=20.0, res=6):
+    return _slab(subsurface(albedo=albedo, mfp=1.0, ior=1.0), mu, size, size, res)
 
 
 @pytest.mark.parametrize("albedo,mu", [(0.3, 1.0), (0.6, 0.5)])
@@ -369,18 +376,8 @@ def _burley_slab(albedo, mu, mfp=(1.0, 0.5, 2.0), size=40.0, thickness=None, ior
     at incidence mu under a uniform sky of radiance 1; ``ior`` > 1: a
     dielectric boundary, smooth or of ``roughness``."""
     half = size if thickness is None else thickness / 2
-    sin = np.sqrt(1 - mu * mu)
-    up = [0, 0, -1] if mu == 1.0 else [0, 1, 0]
-    return mi.load_dict({
-        "type": "scene", "integrator": {"type": "path_ref"},
-        "sensor": {"type": "orthographic", "film": _film(res), "sampler": {"type": "independent"},
-                   "to_world": mi.ScalarTransform4f().look_at(
-                       origin=[0, half + 10 * mu, 10 * sin], target=[0, half, 0], up=up)
-                   @ mi.ScalarTransform4f().scale([0.5, 0.5, 1])},
-        "env": {"type": "constant", "radiance": {"type": "rgb", "value": 1.0}},
-        "slab": {"type": "cube", "to_world": mi.ScalarTransform4f().scale([size, half, size]),
-                 "bsdf": subsurface(albedo=albedo, mfp=list(mfp), ior=ior, roughness=roughness,
-                                    method="burley")}})
+    return _slab(subsurface(albedo=albedo, mfp=list(mfp), ior=ior, roughness=roughness,
+                            method="burley"), mu, size, half, res)
 
 
 @pytest.mark.parametrize("albedo,mu,thickness,ior", [
@@ -498,20 +495,26 @@ def test_burley_sphere_finite_and_differs_from_walk():
 KEY = "obj.bsdf.albedo.value"
 
 
-def _grad_albedo(scene, spp, seed):
+def _grad_param(scene, key, spp, seed):
+    """d(sum of image)/d(the Color3f parameter ``key``) by the scene's
+    integrator's render_backward; the parameter is detached after."""
     params = mi.traverse(scene)
-    theta = mi.Color3f(params[KEY])
+    theta = mi.Color3f(params[key])
     dr.enable_grad(theta)
-    params[KEY] = theta
+    params[key] = theta
     params.update()
     film = scene.sensors()[0].film()
     ones = dr.ones(mi.TensorXf, (film.crop_size()[1], film.crop_size()[0], 3))
     scene.integrator().render_backward(scene, params, ones, seed=seed, spp=spp)
     g = np.array(dr.grad(theta)).ravel()
     dr.disable_grad(theta)
-    params[KEY] = dr.detach(theta)
+    params[key] = dr.detach(theta)
     params.update()
     return g
+
+
+def _grad_albedo(scene, spp, seed):
+    return _grad_param(scene, KEY, spp, seed)
 
 
 @pytest.mark.parametrize("ior,method", [(1.0, "random_walk"), (1.4, "random_walk"),

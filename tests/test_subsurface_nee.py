@@ -226,7 +226,7 @@ def test_walk_nee_gradients():
     the primal (common random numbers), and d(sum)/d(intensity) = sum /
     intensity exactly (the image is linear in it; the replay must retrace
     the primal's paths)."""
-    from test_subsurface import _grad_albedo
+    from test_subsurface import _grad_albedo, _grad_param
     import drjit as dr
 
     albedo, tau, g, mu0 = 0.0005, 0.4, 0.0, 0.8
@@ -263,18 +263,7 @@ def test_walk_nee_gradients():
     assert np.all(Z_MAX * se < 0.07 * fd.mean(0))      # resolves a 7 % error
 
     sc = sphere(a0)
-    params = mi.traverse(sc)
-    key = "light0.intensity.value"
-    theta = mi.Color3f(params[key])
-    dr.enable_grad(theta)
-    params[key] = theta
-    params.update()
-    ones = dr.ones(mi.TensorXf, (8, 8, 3))
-    sc.integrator().render_backward(sc, params, ones, seed=7, spp=64)   # the primal's seed
-    gi = np.array(dr.grad(theta)).ravel()
-    dr.disable_grad(theta)
-    params[key] = dr.detach(theta)
-    params.update()
+    gi = _grad_param(sc, "light0.intensity.value", 64, 7)   # the primal's seed
     total = np.array(mi.render(sc, spp=64, seed=7)).sum(axis=(0, 1))
     print("intensity gradient", gi, "sum / I", total / 12.0)
     assert np.allclose(gi, total / 12.0, rtol=1e-4), (gi, total / 12.0)

@@ -1403,10 +1403,9 @@ class DeferredIntegrator(ADIntegrator):
         f, pdf = bsdf.eval_pdf(ctx, si, wo, act)
         if not self._has_sub:
             return f, pdf
-        if not ctx.is_enabled(mi.BSDFFlags.DiffuseReflection, 0):
-            sub = act & _is_subsurface(bsdf)
-            return dr.select(sub, 0.0, f), dr.select(sub, 0.0, pdf)
         sub = act & _is_subsurface(bsdf)
+        if not ctx.is_enabled(mi.BSDFFlags.DiffuseReflection, 0):
+            return dr.select(sub, 0.0, f), dr.select(sub, 0.0, pdf)
         rho = self._lambert_rho(MODEL_SUBSURFACE, si, bsdf, sub)
         f_l = mi.Spectrum(eval_lambert(rho, si.wi, wo))
         pdf_l = dr.select(si.wi.z > 0, pdf_cosine_hemisphere(wo), 0.0)

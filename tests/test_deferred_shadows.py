@@ -5,24 +5,13 @@ against ray casts in test_shadows.py; here: that deferred applies each to
 the right lights and terms)."""
 from __future__ import annotations
 
-import warnings
-
 import mitsuba as mi
 import numpy as np
 import pytest
 
 import scenes
+from render_checks import rel_l1, render_dict
 from test_deferred import punctual_scene
-
-
-def _render(d, seed=1):
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        return np.asarray(mi.render(mi.load_dict(d), seed=seed), dtype=np.float64)
-
-
-def _rel_l1(a, b):
-    return float(np.abs(a - b).sum() / np.abs(b).sum())
 
 
 #: Measured rel. L1 against raytraced on punctual_scene at 64 x 48 with the
@@ -33,12 +22,14 @@ MAP_TOL = {"shadow_map": 0.003, "pcf": 0.006}
 
 @pytest.mark.parametrize("light", ["point", "spot", "directional"])
 def test_shadow_maps_agree_with_ray_traced_shadows(light):
-    ref = _render(punctual_scene(light, {"type": "deferred"}, res=(64, 48)))
-    none = _render(punctual_scene(light, {"type": "deferred", "shadows": "none"}, res=(64, 48)))
-    assert _rel_l1(none, ref) > 0.05
+    ref = render_dict(punctual_scene(light, {"type": "deferred"}, res=(64, 48)))
+    none = render_dict(punctual_scene(light, {"type": "deferred", "shadows": "none"},
+                                      res=(64, 48)))
+    assert rel_l1(none, ref) > 0.05
     for kind, tol in MAP_TOL.items():
-        img = _render(punctual_scene(light, {"type": "deferred", "shadows": kind}, res=(64, 48)))
-        assert _rel_l1(img, ref) < tol, kind
+        img = render_dict(punctual_scene(light, {"type": "deferred", "shadows": kind},
+                                         res=(64, 48)))
+        assert rel_l1(img, ref) < tol, kind
 
 
 def test_shadow_volumes_of_closed_meshes_match_ray_tracing():
@@ -48,9 +39,9 @@ def test_shadow_volumes_of_closed_meshes_match_ray_tracing():
     for key in ("s_lambert", "s_pbr", "s_phong"):
         sph = d[key]
         d[key] = scenes.icosphere(sph["center"], sph["radius"], sph["bsdf"], 2)
-    ref = _render(d)
+    ref = render_dict(d)
     d["integrator"] = {"type": "deferred", "shadows": "volume"}
-    img = _render(d)
+    img = render_dict(d)
     differ = np.abs(img - ref).max(axis=2) > 1e-4 * ref.max()
     assert differ.sum() <= 8, differ.sum()
 
@@ -64,21 +55,21 @@ def test_pcss_softens_area_light_shadows_like_the_ray_traced_fraction():
         del d[k]
     d["sensor"]["film"]["rfilter"] = {"type": "box"}
     d["integrator"] = {"type": "deferred", "area_samples": 64, "hide_emitters": True}
-    ref = _render(d)
+    ref = render_dict(d)
     d["integrator"] = {"type": "deferred", "shadows": "pcss", "hide_emitters": True}
-    pcss = _render(d)
+    pcss = render_dict(d)
     d["integrator"] = {"type": "deferred", "shadows": "shadow_map", "hide_emitters": True}
-    hard = _render(d)
-    e_pcss, e_hard = _rel_l1(pcss, ref), _rel_l1(hard, ref)
+    hard = render_dict(d)
+    e_pcss, e_hard = rel_l1(pcss, ref), rel_l1(hard, ref)
     assert e_pcss < 0.06 and e_pcss < e_hard, (e_pcss, e_hard)
 
 
 def test_contact_shadows_only_darken_and_leave_open_surfaces_lit():
     base = punctual_scene("directional", {"type": "deferred", "shadows": "shadow_map",
                                           "shadow_bias": 0.05}, res=(48, 36))
-    img = _render(base)
+    img = render_dict(base)
     base["integrator"]["contact_shadows"] = True
-    con = _render(base)
+    con = render_dict(base)
     assert np.all(con <= img + 1e-6)
     assert 0 < (con < img - 1e-6).mean() < 0.2
 
@@ -98,7 +89,8 @@ def test_pcf_and_pcss_against_path_ref(light):
     and shades the same points as deferred (same seed): the filtered maps
     differ from it only along shadow edges (measured rel. L1: pcf 0.0020-0.0029,
     pcss 0.0006-0.0013, ray-traced 0 exactly, no shadows 0.064-0.095)."""
-    ref = _render(punctual_scene(light, {"type": "path_ref", "max_depth": 2}, res=(64, 48)))
+    ref = render_dict(punctual_scene(light, {"type": "path_ref", "max_depth": 2}, res=(64, 48)))
     for kind in ("pcf", "pcss"):
-        img = _render(punctual_scene(light, {"type": "deferred", "shadows": kind}, res=(64, 48)))
-        assert _rel_l1(img, ref) < 0.006, kind
+        img = render_dict(punctual_scene(light, {"type": "deferred", "shadows": kind},
+                                         res=(64, 48)))
+        assert rel_l1(img, ref) < 0.006, kind

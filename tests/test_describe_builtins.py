@@ -20,6 +20,7 @@ import pytest
 
 import scenes
 from plugins.emitters import describe
+from render_checks import rel_l1, render_dict
 from test_deferred import LIGHTS, punctual_scene
 
 T = mi.ScalarTransform4f
@@ -51,16 +52,6 @@ def _scene(light, integrator, res=(64, 48), ours=False):
     d = punctual_scene("point", integrator, res=res)
     d["light"] = dict((LIGHTS if ours else BUILTINS)[light])
     return d
-
-
-def _render(d, seed=1):
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        return np.asarray(mi.render(mi.load_dict(d), seed=seed), dtype=np.float64)
-
-
-def _rel_l1(a, b):
-    return float(np.abs(a - b).sum() / np.abs(b).sum())
 
 
 def _max_rel(a, ref):
@@ -176,12 +167,12 @@ def test_unknown_emitters_still_raise_one_line():
 
 @pytest.mark.parametrize("light", sorted(BUILTINS))
 def test_shadow_maps_of_builtins_agree_with_ray_traced_shadows(light):
-    ref = _render(_scene(light, {"type": "deferred"}))
-    none = _render(_scene(light, {"type": "deferred", "shadows": "none"}))
-    assert _rel_l1(none, ref) > 0.05
+    ref = render_dict(_scene(light, {"type": "deferred"}))
+    none = render_dict(_scene(light, {"type": "deferred", "shadows": "none"}))
+    assert rel_l1(none, ref) > 0.05
     for kind, tol in MAP_TOL.items():
-        img = _render(_scene(light, {"type": "deferred", "shadows": kind}))
-        assert _rel_l1(img, ref) < tol, kind
+        img = render_dict(_scene(light, {"type": "deferred", "shadows": kind}))
+        assert rel_l1(img, ref) < tol, kind
 
 
 @pytest.mark.parametrize("light", ["point", "spot"])
@@ -192,9 +183,9 @@ def test_shadow_volumes_of_builtins_match_ray_tracing(light):
     for key in ("s_lambert", "s_pbr", "s_phong"):
         sph = d[key]
         d[key] = scenes.icosphere(sph["center"], sph["radius"], sph["bsdf"], 2)
-    ref = _render(d)
+    ref = render_dict(d)
     d["integrator"] = {"type": "deferred", "shadows": "volume"}
-    img = _render(d)
+    img = render_dict(d)
     differ = np.abs(img - ref).max(axis=2) > 1e-4 * ref.max()
     assert differ.sum() <= 8, differ.sum()
 
@@ -206,10 +197,10 @@ def test_contact_shadows_of_builtins_equal_those_of_our_lights(light):
     shadows darken some pixels."""
     integ = {"type": "deferred", "shadows": "shadow_map", "shadow_bias": 0.05,
              "contact_shadows": True}
-    img = _render(_scene(light, integ, res=(48, 36)))
-    ours = _render(_scene(light, integ, res=(48, 36), ours=True))
+    img = render_dict(_scene(light, integ, res=(48, 36)))
+    ours = render_dict(_scene(light, integ, res=(48, 36), ours=True))
     assert _max_rel(img, ours) < SAME_TOL
-    plain = _render(_scene(light, dict(integ, contact_shadows=False), res=(48, 36)))
+    plain = render_dict(_scene(light, dict(integ, contact_shadows=False), res=(48, 36)))
     assert np.all(img <= plain + 1e-6) and 0 < (img < plain - 1e-6).mean() < 0.2
 
 
@@ -264,4 +255,4 @@ def test_pcss_on_builtin_disk_equals_area_light():
         d["sphere_2"] = scenes._sphere([0.0, 0.35, 0.3], 0.35, d["floor"]["bsdf"])
         imgs.append(_area_render(d, area="ltc", shadows="pcss")[0])
     open_ = _area_render(d, area="ltc")[0]
-    assert _max_rel(imgs[0], imgs[1]) < SAME_TOL and _rel_l1(imgs[1], open_) > 0.01
+    assert _max_rel(imgs[0], imgs[1]) < SAME_TOL and rel_l1(imgs[1], open_) > 0.01

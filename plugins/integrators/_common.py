@@ -55,6 +55,12 @@ def finite(x):
     return dr.select(dr.isfinite(x), x, 0.0)
 
 
+def first_float(value) -> float:
+    """The first lane of a Dr.Jit array, numpy array or Python number (a
+    traversed width-1 parameter, a description's angle) as a float."""
+    return float(np.asarray(value, dtype=np.float64).ravel()[0])
+
+
 def check_int(plugin, name, value, lo):
     """``value`` as an integer >= lo (a float with an integer value, or a
     numpy integer, is accepted), with one-line errors naming ``plugin`` and

@@ -21,17 +21,13 @@ import drjit as dr
 import mitsuba as mi
 import numpy as np
 
+from plugins.integrators._common import first_float
 from shading.ao import ambient_occlusion_screen, gbuffer_to_view
 from shading.screen import ScreenCamera
 
 #: Relative tolerance on the to_world columns' orthogonality (a sheared
 #: camera frame has no rigid view space).
 ORTHO_TOL = 1e-4
-
-
-def _scalar(value) -> float:
-    """A traversed sensor parameter (a width-1 Dr.Jit array) as a float."""
-    return float(np.asarray(value, dtype=np.float64).ravel()[0])
 
 
 def camera_from_sensor(sensor, plugin="ambient_occlusion") -> ScreenCamera:
@@ -46,11 +42,11 @@ def camera_from_sensor(sensor, plugin="ambient_occlusion") -> ScreenCamera:
     if "x_fov" in keys:
         orthographic = False
         for k in ("principal_point_offset_x", "principal_point_offset_y"):
-            value = _scalar(params[k]) if k in keys else 0.0
+            value = first_float(params[k]) if k in keys else 0.0
             if value != 0.0:
                 raise ValueError("%s: sensor parameter '%s' = %g is not supported by the "
                                  "screen-space methods; allowed: 0" % (plugin, k, value))
-        tan_half = math.tan(math.radians(_scalar(params["x_fov"])) * 0.5)
+        tan_half = math.tan(math.radians(first_float(params["x_fov"])) * 0.5)
     elif "Orthographic" in name:
         orthographic, tan_half = True, 0.0
     else:

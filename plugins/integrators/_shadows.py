@@ -116,7 +116,7 @@ import mitsuba as mi
 import numpy as np
 
 from plugins.common import ParameterError, check_range
-from plugins.integrators._common import check_int
+from plugins.integrators._common import check_int, first_float
 from shading import shadowmap as sm
 from shading import shadow_volume as sv
 
@@ -204,10 +204,6 @@ def _v3(cls, a):
     return cls(*(float(x) for x in a))
 
 
-def _scalar(x) -> float:
-    return float(np.asarray(x, dtype=np.float64).ravel()[0])
-
-
 def light_geometry(desc) -> dict:
     """{'kind': 'point'|'spot'|'directional'|'area', 'position' or
     'direction' (numpy), spot 'axis' and 'outer', area 'shape_object' and
@@ -225,7 +221,7 @@ def light_geometry(desc) -> dict:
         if kind == "spot":
             a = _vec(desc["direction"])
             g["axis"] = a / np.linalg.norm(a)
-            g["outer"] = _scalar(desc["outer_angle"])
+            g["outer"] = first_float(desc["outer_angle"])
     else:
         shape = desc["shape"]
         if "center" in desc:

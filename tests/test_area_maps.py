@@ -230,13 +230,7 @@ def test_ltc_error_is_small_with_the_committed_table(tiny_maps):
 
 
 def test_report_gets_the_area_maps_section(tiny_maps, tmp_path):
-    from shading.tools.bench import report
-    M.all_figures(tiny_maps, str(tmp_path / "figures"))
-    meta = {"mode": "tiny", "repeats": 1, "machine": "m", "mitsuba": "3.9.1", "variant": "v",
-            "code_version": "c", "total_s": 0.0, "relmse_eps": 0.01, "flip": "f", "scenes": {},
-            "missing": {}}
-    path = report.write_report({"meta": meta, "rows": [], "references": {}}, {}, str(tmp_path),
-                               "", 0.05, "flip", area_maps=tiny_maps)
-    text = open(path).read()
+    from maps_report import report_text
+    text = report_text(M, tiny_maps, tmp_path, "area_maps")
     assert "## Area-light failure maps" in text
     assert "(figures/area_size_sphere.png)" in text

@@ -134,14 +134,8 @@ def test_prefiltered_reference_matches_the_cube_map_on_a_smooth_environment():
 
 
 def test_report_gets_the_failure_maps_section(tiny_maps, tmp_path):
-    from shading.tools.bench import report
-    M.all_figures(tiny_maps, str(tmp_path / "figures"))
-    meta = {"mode": "tiny", "repeats": 1, "machine": "m", "mitsuba": "3.9.1", "variant": "v",
-            "code_version": "c", "total_s": 0.0, "relmse_eps": 0.01, "flip": "f", "scenes": {},
-            "missing": {}}
-    path = report.write_report({"meta": meta, "rows": [], "references": {}}, {}, str(tmp_path),
-                               "", 0.05, "flip", ibl_maps=tiny_maps)
-    text = open(path).read()
+    from maps_report import report_text
+    text = report_text(M, tiny_maps, tmp_path, "ibl_maps")
     assert "## Image-based lighting failure maps" in text
     assert "(figures/ibl_split_sum_sun_metal.png)" in text and "| 2 | -0." in text
 

@@ -140,13 +140,7 @@ def test_offscreen_occluder_is_missed_by_screen_space(tiny_maps):
 
 
 def test_report_gets_the_realtime_section(tiny_maps, tmp_path):
-    from shading.tools.bench import report
-    M.all_figures(tiny_maps, str(tmp_path / "figures"))
-    meta = {"mode": "tiny", "repeats": 1, "machine": "m", "mitsuba": "3.9.1", "variant": "v",
-            "code_version": "c", "total_s": 0.0, "relmse_eps": 0.01, "flip": "f", "scenes": {},
-            "missing": {}}
-    path = report.write_report({"meta": meta, "rows": [], "references": {}}, {}, str(tmp_path),
-                               "", 0.05, "flip", realtime_maps=tiny_maps)
-    text = open(path).read()
+    from maps_report import report_text
+    text = report_text(M, tiny_maps, tmp_path, "realtime_maps")
     assert "## Real-time failure maps" in text
     assert "(figures/realtime_shadow_bias.png)" in text

@@ -146,7 +146,7 @@ from typing import Dict, Optional
 import numpy as np
 
 from .. import plots
-from .charts import DPI, figure_link
+from .charts import DPI, figure_link, grid_axes, markdown_table, section
 
 # ------------------------------------------------------------ run sizes
 #: Roughness rows of every specular map.
@@ -886,14 +886,20 @@ def _close_map(mode: str = "quick", shape: str = "rectangle", roughness=None, ga
     v = view_np(CLOSE_VIEW_DEG)
     cells = [(close_light(shape, g), v, r) for r in roughness for g in gaps]
     got, ref = yield shape, cells
-    R, G = len(roughness), len(gaps)
-    spec = {"ltc": (got["ltc64"] / ref["spec"] - 1.0).reshape(R, G),
-            "rp": (got["rp"] / ref["spec"] - 1.0).reshape(R, G)}
-    diffuse = {"ltc": (got["ltc_diffuse"] / ref["diffuse"] - 1.0).reshape(R, G)[0],
-               "rp": (got["rp_diffuse"] / ref["diffuse"] - 1.0).reshape(R, G)[0]}
     return {"name": "%s: very close (gap / size)" % shape, "kind": "close", "shape": shape,
             "roughness": list(roughness), "gaps": list(gaps), "view_deg": CLOSE_VIEW_DEG,
-            "spec": spec, "reference": ref["spec"].reshape(R, G), "diffuse": diffuse,
+            **_ltc_rp_errors(got, ref, len(roughness), len(gaps))}
+
+
+def _ltc_rp_errors(got, ref, rows, cols):
+    """Maps c and d's errors over roughness (rows) x the map's variable:
+    specular of ltc (committed table) and rp, and the diffuse terms'
+    (roughness does not enter: row 0), each as method / reference - 1."""
+    spec = {k: (got[g] / ref["spec"] - 1.0).reshape(rows, cols)
+            for k, g in (("ltc", "ltc64"), ("rp", "rp"))}
+    diffuse = {k: (got[k + "_diffuse"] / ref["diffuse"] - 1.0).reshape(rows, cols)[0]
+               for k in ("ltc", "rp")}
+    return {"spec": spec, "reference": ref["spec"].reshape(rows, cols), "diffuse": diffuse,
             "ref_err": float(ref["ref_err"].max())}
 
 
@@ -909,15 +915,9 @@ def _grazing_map(mode: str = "quick", shape: str = "rectangle", roughness=None, 
     cells = [(facing_light(shape, direction_np(_lifted_elevation(90.0 - a)), 1.0, GRAZING_SIZE),
               view_np(a), r) for r in roughness for a in views]
     got, ref = yield shape, cells
-    R, A = len(roughness), len(views)
-    spec = {"ltc": (got["ltc64"] / ref["spec"] - 1.0).reshape(R, A),
-            "rp": (got["rp"] / ref["spec"] - 1.0).reshape(R, A)}
-    diffuse = {"ltc": (got["ltc_diffuse"] / ref["diffuse"] - 1.0).reshape(R, A)[0],
-               "rp": (got["rp_diffuse"] / ref["diffuse"] - 1.0).reshape(R, A)[0]}
     return {"name": "%s: grazing views" % shape, "kind": "grazing", "shape": shape,
             "roughness": list(roughness), "views": list(views), "size": GRAZING_SIZE,
-            "spec": spec, "reference": ref["spec"].reshape(R, A), "diffuse": diffuse,
-            "ref_err": float(ref["ref_err"].max())}
+            **_ltc_rp_errors(got, ref, len(roughness), len(views))}
 
 
 # ------------------------------------------------------------ the whole run
@@ -968,15 +968,8 @@ def _panel(ax, fig, grid, xt, yt, xlabel, ylabel, title, lim):
         for (i, j), v in np.ndenumerate(grid):
             ax.text(j, i, "%.2f" % v if abs(v) < 10 else "%.0f" % v, ha="center", va="center",
                     fontsize=4.5, color="k")
-    ax.set_xticks(range(len(xt)))
-    ax.set_xticklabels(["%g" % v for v in xt], fontsize=5, rotation=90)
-    ax.set_yticks(range(len(yt)))
-    ax.set_yticklabels(["%g" % v for v in yt], fontsize=5)
-    ax.set_xlabel(xlabel, fontsize=6)
-    ax.set_ylabel(ylabel, fontsize=6)
-    ax.set_title(title, fontsize=6)
-    cb = fig.colorbar(im, ax=ax, fraction=0.05)
-    cb.ax.tick_params(labelsize=5)
+    grid_axes(ax, fig, im, ["%g" % v for v in xt], ["%g" % v for v in yt], xlabel, ylabel,
+              title, tick=5, title_size=6, rotation=90)
 
 
 def _figure(panels, path, suptitle, lim=1.0):
@@ -1069,9 +1062,6 @@ def _fmt(s):
 def report_section(maps: dict, out_dir: str) -> str:
     figs = maps.get("figures", {})
 
-    def fig(name):
-        return figure_link(figs, name, out_dir)
-
     summ = summary(maps)
     ref_err = max([m["ref_err"] for k in ("size", "close", "grazing") for m in maps[k]]
                   + ([maps["straddle"]["ref_err"]] if maps.get("straddle") else []))
@@ -1085,15 +1075,14 @@ def report_section(maps: dict, out_dir: str) -> str:
          "at row, column), median |error|, cells over 5 %% and 20 %%.\n"
          % (maps["mode"], maps.get("seconds", 0.0), ref_err)]
     for m in maps["size"]:
-        L.append("### %s\n" % m["name"])
-        L.append(fig(m["name"]))
+        L += section(m["name"], figs, out_dir)
         L.append("View %g°, the light facing p on the mirror direction.\n" % m["view_deg"])
         L.append("| method | specular error |")
         L.append("|---|---|")
         for k in ("ltc64", "ltc32", "ltc16", "ltc8", "rp"):
             L.append("| %s | %s |" % (_names(k), _fmt(summ[(m["name"], k)])))
         L.append("")
-        L.append(fig(m["name"] + ", diffuse"))
+        L.append(figure_link(figs, m["name"] + ", diffuse", out_dir))
         L.append("Diffuse over light elevation x size (roughness does not enter): ltc %s; "
                  "representative point %s. The clamped cosine itself (Lambert) is within "
                  "%.1e of the reference for both.\n" % (
@@ -1101,8 +1090,7 @@ def report_section(maps: dict, out_dir: str) -> str:
                      _fmt(summ[(m["name"] + ", diffuse", "rp")]), m["lambert_max_err"]))
     st = maps.get("straddle")
     if st:
-        L.append("### %s\n" % st["name"])
-        L.append(fig(st["name"]))
+        L += section(st["name"], figs, out_dir)
         L.append("A vertical square of half-extent %g at distance 1 on the mirror side of a "
                  "%g° view, its centre at height z_c (wholly below the horizon for z_c <= "
                  "-%g); errors over the row's largest reference. Specular: ltc %s; "
@@ -1123,11 +1111,9 @@ def report_section(maps: dict, out_dir: str) -> str:
                      st["heights"][st["leak"]["ltc_unclipped_crossing_at"][1]],
                      st["leak"]["diffuse_lambert_clipped"],
                      st["leak"]["diffuse_lambert_unclipped"]))
-        L.append("| z_c | " + " | ".join("%g" % z for z in st["heights"]) + " |")
-        L.append("|---|" + "---|" * len(st["heights"]))
-        for k in ("lambert_clipped", "lambert_unclipped", "ltc", "rp"):
-            L.append("| diffuse %s | " % k + " | ".join("%+.3f" % x for x in st["diffuse"][k])
-                     + " |")
+        L += markdown_table("z_c", ["%g" % z for z in st["heights"]], [
+            ("diffuse %s" % k, ["%+.3f" % x for x in st["diffuse"][k]])
+            for k in ("lambert_clipped", "lambert_unclipped", "ltc", "rp")])
         L.append("")
     for kind, what in (("close", "Very close lights: a horizontal square / disk of half-extent "
                                  "1 at height g facing down, a sphere of radius 1 whose surface "
@@ -1136,8 +1122,7 @@ def report_section(maps: dict, out_dir: str) -> str:
                                    "in the plane of incidence at the mirror elevation, lifted "
                                    "to >= %g° so that it never crosses the horizon.")):
         for m in maps[kind]:
-            L.append("### %s\n" % m["name"])
-            L.append(fig(m["name"]))
+            L += section(m["name"], figs, out_dir)
             L.append((what % ((m["view_deg"],) if kind == "close" else (m["size"], LIFT_DEG)))
                      + " Specular: ltc %s; representative point %s. Diffuse: ltc %s; "
                      "representative point %s.\n" % (

@@ -46,6 +46,37 @@ def figure_link(figures: dict, name: str, out_dir: str) -> str:
     return "![%s](%s)\n" % (name, os.path.relpath(p, out_dir).replace(os.sep, "/")) if p else ""
 
 
+def section(name: str, figures: dict, out_dir: str) -> List[str]:
+    """A report subsection's opening lines: its heading and its figure."""
+    return ["### %s\n" % name, figure_link(figures, name, out_dir)]
+
+
+def markdown_table(corner: str, columns: Sequence[str], rows) -> List[str]:
+    """The Markdown lines of a map's table: a header (``corner``, then
+    ``columns``), the separator, one line per ``(label, cells)`` of ``rows``."""
+    lines = ["| %s | " % corner + " | ".join(columns) + " |", "|---|" + "---|" * len(columns)]
+    return lines + ["| %s | " % label + " | ".join(cells) + " |" for label, cells in rows]
+
+
+def grid_axes(ax, fig, im, xt: Sequence[str], yt: Sequence[str], xlabel: str, ylabel: str,
+              title: str, tick=6, label=6, title_size=7, xtick=None, rotation=0, cbar=None):
+    """Label a heatmap panel ``im`` (row 0 at the bottom): tick labels
+    ``xt`` / ``yt`` (strings), axis labels, title and a colour bar
+    (labelled ``cbar`` when given); fonts in points."""
+    ax.set_xticks(range(len(xt)))
+    ax.set_xticklabels(xt, fontsize=tick if xtick is None else xtick, rotation=rotation)
+    ax.set_yticks(range(len(yt)))
+    ax.set_yticklabels(yt, fontsize=tick)
+    ax.set_xlabel(xlabel, fontsize=label)
+    ax.set_ylabel(ylabel, fontsize=label)
+    ax.set_title(title, fontsize=title_size)
+    cb = fig.colorbar(im, ax=ax, fraction=0.05)
+    cb.ax.tick_params(labelsize=5)
+    if cbar is not None:
+        cb.set_label(cbar, fontsize=6)
+    return cb
+
+
 def pareto_front(points: Sequence[tuple]) -> List[tuple]:
     """The points ``(time, error, ...)`` that no other point beats in both
     time and error, sorted by time (ties: the lower error kept)."""

@@ -64,7 +64,7 @@ from typing import Callable, Dict, Optional, Union
 import numpy as np
 
 from .. import plots
-from .charts import DPI, figure_link
+from .charts import DPI, grid_axes, markdown_table, section
 
 # ------------------------------------------------------------ run sizes
 #: Roughness rows of the split-sum map.
@@ -591,16 +591,8 @@ def _grid_figure(grid, xt, yt, xlabel, ylabel, title, path, cbar, cmap="magma", 
     if annotate and grid.size <= 400:
         for (i, j), v in np.ndenumerate(grid if labels is None else labels):
             ax.text(j, i, annotate % v, ha="center", va="center", fontsize=5, color="k")
-    ax.set_xticks(range(len(xt)))
-    ax.set_xticklabels(["%g" % v for v in xt], fontsize=6)
-    ax.set_yticks(range(len(yt)))
-    ax.set_yticklabels(["%g" % v for v in yt], fontsize=6)
-    ax.set_xlabel(xlabel, fontsize=7)
-    ax.set_ylabel(ylabel, fontsize=7)
-    ax.set_title(title, fontsize=7)
-    cb = fig.colorbar(im, ax=ax, fraction=0.05)
-    cb.ax.tick_params(labelsize=5)
-    cb.set_label(cbar, fontsize=6)
+    grid_axes(ax, fig, im, ["%g" % v for v in xt], ["%g" % v for v in yt], xlabel, ylabel,
+              title, label=7, cbar=cbar)
     fig.tight_layout()
     return plots.save(fig, path, DPI)
 
@@ -698,16 +690,12 @@ def _cells(cells):
 def report_section(maps: dict, out_dir: str) -> str:
     figs = maps.get("figures", {})
 
-    def fig(name):
-        return figure_link(figs, name, out_dir)
-
     L = ["## Image-based lighting failure maps\n",
          "Mode %s. Produced by `shading.tools.bench.ibl_maps`; relative errors in luminance.\n"
          % maps["mode"]]
     for m in maps["split_sum"]:
         s = split_sum_summary(m)
-        L.append("### %s\n" % m["name"])
-        L.append(fig(m["name"]))
+        L += section(m["name"], figs, out_dir)
         L.append("Flat surface (normal +y), view in the plane of the normal and the brightest "
                  "direction; split sum as `deferred` computes it (prefilter_res %d, %d samples; "
                  "dielectric diffuse from the irradiance map at %d) against %d "
@@ -724,8 +712,7 @@ def report_section(maps: dict, out_dir: str) -> str:
                      s["unresolved_0.05"], s["unresolved_0.2"]))
     sh_m = maps.get("sh")
     if sh_m:
-        L.append("### %s\n" % sh_m["name"])
-        L.append(fig(sh_m["name"]))
+        L += section(sh_m["name"], figs, out_dir)
         L.append("Exact irradiance by sphere quadrature (n = %d, %d nodes); SH projected as "
                  "`deferred` does (shading.sh defaults).\n" % (sh_m["exact_n"],
                                                                 8 * sh_m["exact_n"] ** 2))
@@ -739,24 +726,20 @@ def report_section(maps: dict, out_dir: str) -> str:
         L.append("")
     pf = maps.get("prefilter")
     if pf:
-        L.append("### %s\n" % pf["name"])
-        L.append(fig(pf["name"]))
+        L += section(pf["name"], figs, out_dir)
         L.append("Relative RMS error of `PrefilteredMap.lookup` (%d samples per texel) over %d "
                  "directions within %g° of the sun, against the same integral sampled straight "
                  "from the environment (%d rotated Hammersley samples per direction).\n" % (
                      pf["samples"], pf["directions"], pf["cap_deg"], pf["ref_samples"]))
-        L.append("| roughness | " + " | ".join("res %d" % r for r in pf["res"]) + " |")
-        L.append("|---|" + "---|" * len(pf["res"]))
-        for i, r in enumerate(pf["roughness"]):
-            L.append("| %g | " % r + " | ".join("%.3f" % v for v in pf["error"][i]) + " |")
+        L += markdown_table("roughness", ["res %d" % r for r in pf["res"]],
+                            [("%g" % r, ["%.3f" % v for v in pf["error"][i]])
+                             for i, r in enumerate(pf["roughness"])])
         L.append("")
     ir = maps.get("irradiance")
     if ir:
-        L.append("### %s\n" % ir["name"])
-        L.append(fig(ir["name"]))
-        L.append("| irradiance_res | " + " | ".join("%d" % r for r in ir["res"]) + " |")
-        L.append("|---|" + "---|" * len(ir["res"]))
-        L.append("| max |ΔE| / max E | " + " | ".join("%.4f" % v for v in ir["max_rel"]) + " |")
-        L.append("| RMS |ΔE| / max E | " + " | ".join("%.4f" % v for v in ir["rms_rel"]) + " |")
+        L += section(ir["name"], figs, out_dir)
+        L += markdown_table("irradiance_res", ["%d" % r for r in ir["res"]], [
+            ("%s |ΔE| / max E" % what, ["%.4f" % v for v in ir[key]])
+            for what, key in (("max", "max_rel"), ("RMS", "rms_rel"))])
         L.append("")
     return "\n".join(L)

@@ -140,12 +140,12 @@ from __future__ import annotations
 import math
 import os
 import warnings
-from typing import Dict
+from typing import Dict, Optional
 
 import numpy as np
 
 from .. import plots
-from .charts import DPI, figure_link
+from .charts import DPI, grid_axes, markdown_table, section
 
 # ------------------------------------------------------------ run sizes
 #: Light elevations (degrees above the floor) of the bias map.
@@ -556,9 +556,11 @@ def ao_scene(which, image):
 
 
 def ao_map(mode: str = "quick", which: str = "halo", method: str = "gtao", radii=None,
-           thickness=None, spp=None) -> dict:
+           thickness=None, spp=None, truths: Optional[dict] = None) -> dict:
     """Screen-space AO against ray-traced AO within the radius, over radius
-    x thickness (see the module notes)."""
+    x thickness (see the module notes).  ``truths``: a dict in which the
+    ray-traced truth per (scene, image, radius, spp) is kept, so that the
+    methods of one scene render it once."""
     mi = _mi()
     from plugins.integrators._screen_space import ao_image, gbuffer
     radii = tuple(radii or AO_RADII[mode])
@@ -575,9 +577,14 @@ def ao_map(mode: str = "quick", which: str = "halo", method: str = "gtao", radii
     mae, dark, dark_frac, bright, signed = (np.zeros((R, K)) for _ in range(5))
     truth_min = np.zeros(R)
     for i, r in enumerate(radii):
-        integ = mi.load_dict({"type": "ambient_occlusion", "max_distance": float(r)})
-        truth = np.asarray(mi.render(scene, integrator=integ, spp=spp, seed=SEED),
-                           dtype=np.float64)[..., 0].ravel()
+        key = (which, AO_IMAGE[mode], float(r), spp)
+        truth = (truths or {}).get(key)
+        if truth is None:
+            integ = mi.load_dict({"type": "ambient_occlusion", "max_distance": float(r)})
+            truth = np.asarray(mi.render(scene, integrator=integ, spp=spp, seed=SEED),
+                               dtype=np.float64)[..., 0].ravel()
+            if truths is not None:
+                truths[key] = truth
         truth_min[i] = float(truth[valid].min())
         for k, t in enumerate(thickness):
             a, _ = ao_image(scene, sensor, method, float(r), samples=AO_SAMPLES, slices=AO_SLICES,
@@ -661,10 +668,11 @@ def run_realtime_maps(mode: str = "quick", progress: bool = False) -> dict:
     out["shadow_bias"] = step("shadow bias", lambda: shadow_bias_map(mode))
     out["shadow_res"] = step("shadow resolution", lambda: shadow_res_map(mode))
     out["shadow_volume"] = step("shadow volumes", lambda: shadow_volume_map(mode))
+    truths = {}                       # the AO truth, rendered once for ssao and gtao
     for which in ("halo", "offscreen"):
         for method in ("ssao", "gtao"):
             out["ao"].append(step("ao %s %s" % (which, method),
-                                  lambda: ao_map(mode, which, method)))
+                                  lambda: ao_map(mode, which, method, truths=truths)))
     for material in ("diffuse", "sharp"):
         out["frequency"].append(step("frequency %s" % material,
                                      lambda: frequency_map(mode, material)))
@@ -757,14 +765,8 @@ def heatmap_ao(m: dict, path: str) -> str:
                        origin="lower")
         for (i, j), v in np.ndenumerate(g):
             ax.text(j, i, "%.3f" % v, ha="center", va="center", fontsize=5, color="c")
-        ax.set_xticks(range(len(th)))
-        ax.set_xticklabels(th, fontsize=6)
-        ax.set_yticks(range(len(m["radii"])))
-        ax.set_yticklabels(["%g" % r for r in m["radii"]], fontsize=6)
-        ax.set_xlabel("thickness (inf: unlimited)", fontsize=6)
-        ax.set_ylabel("radius", fontsize=6)
-        ax.set_title(title, fontsize=7)
-        fig.colorbar(im, ax=ax, fraction=0.05).ax.tick_params(labelsize=5)
+        grid_axes(ax, fig, im, th, ["%g" % r for r in m["radii"]], "thickness (inf: unlimited)",
+                  "radius", title)
     fig.suptitle("%s (truth: ray-traced within the radius, %d rays/px)" % (m["name"], m["spp"]),
                  fontsize=7)
     fig.tight_layout()
@@ -781,15 +783,11 @@ def heatmap_frequency(m: dict, path: str) -> str:
         for (i, j), v in np.ndenumerate(g):
             ax.text(j, i, "%.3g\npk %.2f" % (v, m[s]["peak"][i, j]), ha="center", va="center",
                     fontsize=4, color="c")
-        ax.set_xticks(range(len(m["levels"])))
-        ax.set_xticklabels(["%d" % k for k in m["levels"]], fontsize=6)
-        ax.set_yticks(range(len(m["distances"])))
-        ax.set_yticklabels(["%g" % d for d in m["distances"]], fontsize=6)
-        ax.set_xlabel("icosphere subdivisions", fontsize=6)
-        ax.set_ylabel("point light distance / sphere radius", fontsize=6)
-        ax.set_title("%s vs per-pixel: relative L1 (log10 colour; pk = peak ratio)" % s,
-                     fontsize=6)
-        fig.colorbar(im, ax=ax, fraction=0.05).ax.tick_params(labelsize=5)
+        grid_axes(ax, fig, im, ["%d" % k for k in m["levels"]],
+                  ["%g" % d for d in m["distances"]], "icosphere subdivisions",
+                  "point light distance / sphere radius",
+                  "%s vs per-pixel: relative L1 (log10 colour; pk = peak ratio)" % s,
+                  title_size=6)
     fig.suptitle(m["name"], fontsize=7)
     fig.tight_layout()
     return plots.save(fig, path, DPI)
@@ -821,17 +819,12 @@ def _g(x, fmt="%.3g"):
 
 def report_section(maps: dict, out_dir: str) -> str:
     figs = maps.get("figures", {})
-
-    def fig(name):
-        return figure_link(figs, name, out_dir)
-
     L = ["## Real-time failure maps: shadows, ambient occlusion, shading frequency\n",
          "Mode %s. Produced by `shading.tools.bench.realtime_maps`; every technique against the "
          "ray-traced answer at the same points (pixel-centre camera rays).\n" % maps["mode"]]
     sb = maps.get("shadow_bias")
     if sb:
-        L.append("### %s\n" % sb["name"])
-        L.append(fig(sb["name"]))
+        L += section(sb["name"], figs, out_dir)
         L.append("Floor and a thin standing plate under a directional light seen straight down; "
                  "`shadow_map` (nearest texel, res %d), slope_bias 0, normal_offset 0. Acne: "
                  "fraction of the open floor (lit within a texel all round) wrongly shadowed; "
@@ -849,22 +842,19 @@ def report_section(maps: dict, out_dir: str) -> str:
         L.append("")
     sr = maps.get("shadow_res")
     if sr:
-        L.append("### %s\n" % sr["name"])
-        L.append(fig(sr["name"]))
+        L += section(sr["name"], figs, out_dir)
         L.append("A cube on a floor, a point light (cube map), deferred's default bias "
                  "(slope_bias 1 = the derived threshold). Log-log slope of the error against "
                  "the resolution per distance: %s.\n" % ", ".join(
                      "%g: %s" % (d, "—" if not np.isfinite(s) else "%.2f" % s)
                      for d, s in zip(sr["distances"], sr["slopes"])))
-        L.append("| distance | " + " | ".join("res %d" % r for r in sr["res"]) + " |")
-        L.append("|---|" + "---|" * len(sr["res"]))
-        for i, d in enumerate(sr["distances"]):
-            L.append("| %g | " % d + " | ".join("%.4f" % v for v in sr["error"][i]) + " |")
+        L += markdown_table("distance", ["res %d" % r for r in sr["res"]],
+                            [("%g" % d, ["%.4f" % v for v in sr["error"][i]])
+                             for i, d in enumerate(sr["distances"])])
         L.append("")
     sv = maps.get("shadow_volume")
     if sv:
-        L.append("### %s\n" % sv["name"])
-        L.append(fig(sv["name"]))
+        L += section(sv["name"], figs, out_dir)
         L.append("%d x %d pixels. Off a silhouette: the truth's visibility and shape are "
                  "uniform over the pixel's 3 x 3 neighbourhood.\n" % sv["image"])
         L.append("| scene | light | mismatching px | off a silhouette | volume_open = raytrace "
@@ -879,8 +869,7 @@ def report_section(maps: dict, out_dir: str) -> str:
                     n["error"] or "no error"))
         L.append("")
     for m in maps.get("ao", []):
-        L.append("### %s\n" % m["name"])
-        L.append(fig(m["name"]))
+        L += section(m["name"], figs, out_dir)
         key = "dark" if m["scene"] == "halo" else "bright"
         L.append("%s, blur 2; truth %d rays per pixel centre within the radius. Rows radius, "
                  "columns thickness (inf: unlimited); cells: mean |AO - truth| / 99th percentile "
@@ -890,25 +879,20 @@ def report_section(maps: dict, out_dir: str) -> str:
                      "truth - AO on the floor (too dark: the halo)" if key == "dark"
                      else "AO - truth (too bright: the missing off-screen occluder)"))
         th = ["inf" if t is None else "%g" % t for t in m["thickness"]]
-        L.append("| radius | " + " | ".join(th) + " |")
-        L.append("|---|" + "---|" * len(th))
-        for i, r in enumerate(m["radii"]):
-            L.append("| %g | " % r + " | ".join("%.3f / %.3f" % (m["mae"][i, k], m[key][i, k])
-                                                for k in range(len(th))) + " |")
+        L += markdown_table("radius", th, [
+            ("%g" % r, ["%.3f / %.3f" % (m["mae"][i, k], m[key][i, k]) for k in range(len(th))])
+            for i, r in enumerate(m["radii"])])
         L.append("")
     for m in maps.get("frequency", []):
-        L.append("### %s\n" % m["name"])
-        L.append(fig(m["name"]))
+        L += section(m["name"], figs, out_dir)
         L.append("`deferred` (shadows none) against its per-pixel shading on the same mesh and "
                  "camera rays; cells: relative L1 error / peak ratio (image maximum over "
                  "per-pixel's). Rows: light distance from the centre (radius 1).\n")
         for s in ("gouraud", "flat"):
             L.append("**%s**\n" % s)
-            L.append("| distance | " + " | ".join("level %d" % k for k in m["levels"]) + " |")
-            L.append("|---|" + "---|" * len(m["levels"]))
-            for i, d in enumerate(m["distances"]):
-                L.append("| %g | " % d + " | ".join(
-                    "%.3g / %.2f" % (m[s]["error"][i, j], m[s]["peak"][i, j])
-                    for j in range(len(m["levels"]))) + " |")
+            L += markdown_table("distance", ["level %d" % k for k in m["levels"]], [
+                ("%g" % d, ["%.3g / %.2f" % (m[s]["error"][i, j], m[s]["peak"][i, j])
+                            for j in range(len(m["levels"]))])
+                for i, d in enumerate(m["distances"])])
             L.append("")
     return "\n".join(L)

@@ -50,7 +50,7 @@ from typing import Dict
 
 import numpy as np
 
-from .charts import DPI, figure_link
+from .charts import DPI, figure_link, grid_axes, markdown_table
 
 #: Columns: sphere radius / mfp (log-spaced); rows: albedo.
 RATIOS = {"full": (0.5, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0), "quick": (0.5, 2.0, 8.0, 32.0),
@@ -208,14 +208,8 @@ def heatmap_sss(m: dict, method: str, path: str) -> str:
             if key == "shape":
                 label += "\nn %.3f" % m["noise"][i, j]
             ax.text(j, i, label, ha="center", va="center", fontsize=4.5, color="c")
-        ax.set_xticks(range(R))
-        ax.set_xticklabels(["%g" % r for r in m["ratios"]], fontsize=6)
-        ax.set_yticks(range(A))
-        ax.set_yticklabels(["%g" % a for a in m["albedos"]], fontsize=6)
-        ax.set_xlabel("sphere radius / mfp (log-spaced)", fontsize=6)
-        ax.set_ylabel("albedo", fontsize=6)
-        ax.set_title(title, fontsize=6)
-        fig.colorbar(im, ax=ax, fraction=0.05).ax.tick_params(labelsize=5)
+        grid_axes(ax, fig, im, ["%g" % r for r in m["ratios"]], ["%g" % a for a in m["albedos"]],
+                  "sphere radius / mfp (log-spaced)", "albedo", title, title_size=6)
     fig.suptitle("%s vs the random walk (%d px, %d spp, %d x %d pooling; n: walk noise)"
                  % (method, m["image"], m["walk_spp"], m["pool"], m["pool"]), fontsize=7)
     fig.tight_layout()
@@ -253,12 +247,10 @@ def report_section(maps: dict, out_dir: str) -> str:
     for k in METHODS:
         L.append("### %s\n" % k)
         L.append(figure_link(figs, "subsurface: %s" % k, out_dir))
-        L.append("| albedo \\ radius/mfp | " + " | ".join("%g" % r for r in m["ratios"]) + " |")
-        L.append("|---|" + "---|" * len(m["ratios"]))
-        for i, a in enumerate(m["albedos"]):
-            L.append("| %g | " % a + " | ".join(
-                "%.3f / %.2f" % (m[k]["shape"][i, j], m[k]["ratio"][i, j])
-                for j in range(len(m["ratios"]))) + " |")
+        L += markdown_table("albedo \\ radius/mfp", ["%g" % r for r in m["ratios"]], [
+            ("%g" % a, ["%.3f / %.2f" % (m[k]["shape"][i, j], m[k]["ratio"][i, j])
+                        for j in range(len(m["ratios"]))])
+            for i, a in enumerate(m["albedos"])])
         L.append("\nCells: shape error / light ratio.\n")
     dft = m.get("defaults")
     if dft:

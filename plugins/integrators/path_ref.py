@@ -157,6 +157,13 @@ def _channel(spectrum, index):
     return dr.select(index == 0, spectrum[0], dr.select(index == 1, spectrum[1], spectrum[2]))
 
 
+def _pick_channel(u):
+    """An RGB channel index (UInt32 in {0, 1, 2}) drawn uniformly by the
+    uniform ``u`` in [0, 1) (clamped: in float32, u just below 1 times 3
+    can round to 3)."""
+    return dr.minimum(mi.UInt32(u * 3.0), 2)
+
+
 def _attached_emitter_sample(scene, ref, ds, em_weight, sample_em, active):
     """The emitter sample (weight, direction) of ``ds`` drawn detached at
     ``ref`` with ``sample_em``, made attached (call under dr.resume_grad):
@@ -226,7 +233,7 @@ def burley_probe(scene, si, d_rgb, u_axis, u_channel, u_disk, u_pick, active):
     axis = dr.select(u_axis < pa[0], n, dr.select(u_axis < pa[0] + pa[1], s, t))
     e1 = dr.select(u_axis < pa[0], s, dr.select(u_axis < pa[0] + pa[1], t, n))
     e2 = dr.select(u_axis < pa[0], t, dr.select(u_axis < pa[0] + pa[1], n, s))
-    channel = dr.minimum(mi.UInt32(u_channel * 3.0), 2)
+    channel = _pick_channel(u_channel)
     d_c = _channel(d_rgb, channel)
     r = sss_math.burley_sample_r(d_c, u_disk.x)
     r_max = sss_math.burley_r_max(dr.max(d_rgb))
@@ -576,7 +583,7 @@ class PathRefIntegrator(RBIntegrator):
                 g_hg[entering] = bsdf.eval_attribute_1("sss_g", si, entering)
                 p_walk[entering] = 1.0
                 φ_rr[entering] = 1.0
-                hero[entering] = dr.minimum(mi.UInt32(u_channel * 3.0), 2)
+                hero[entering] = _pick_channel(u_channel)
                 if dr.hint(ad, mode="scalar"):
                     si_entry[entering] = si
                 matched[entering] = mi.has_flag(bsdf.flags(), mi.BSDFFlags.Null)

@@ -883,19 +883,11 @@ def search_deferred(S: Search, fronts: Dict[str, dict], ms_opts) -> None:
     index = {p: 0 for p in axes}
 
     def measure_at(idx):
-        config, settings = {}, {"type": "deferred"}
-        for p, i in idx.items():
-            opt = axes[p][i]
-            if p == "spp":
-                config["spp"] = opt
-            elif p == "multiscatter":
-                config["multiscatter"] = opt[0]
-            else:
-                config[p] = opt
-                settings.update(opt)
+        config = {p: axes[p][i][0] if p == "multiscatter" else axes[p][i]
+                  for p, i in idx.items()}
         ms = axes["multiscatter"][idx["multiscatter"]] if "multiscatter" in idx else (None, None)
-        return S.run(_deferred_label(config), settings, config["spp"], ms[0] or "as declared",
-                     ms[1], config)
+        return S.run(_deferred_label(config), _deferred_settings(config), config["spp"],
+                     ms[0] or "as declared", ms[1], config)
 
     def beaten(c):
         # slower than a candidate already within tolerance (path_ref's ladder
@@ -1190,7 +1182,7 @@ def material_notes(S: Search, chosen: dict, fronts: Dict[str, dict]) -> Tuple[Li
     scene = S.scene(chosen.get("ms"), chosen.get("sss_method"))
     shape_w, mats = material_masks(scene)
     ref = S.reference
-    notes, used = [], {"renders": 0, "reused": 0}
+    notes = []
     n_before = len(S.extras)
     reused = set()
 
@@ -1201,6 +1193,11 @@ def material_notes(S: Search, chosen: dict, fronts: Dict[str, dict]) -> Tuple[Li
                 reused.add(label)
             return c
         return S.extra(label, *a, seed=chosen["seed"], **k)
+
+    def get_deferred(cfg):
+        """dbase's deferred configuration with ``cfg``'s options."""
+        return get(_deferred_label(cfg), _deferred_settings(cfg), dbase["spp"],
+                   dbase["multiscatter"], dbase.get("ms"), cfg)
 
     def err(c, weight):
         if c.get("image") is None:      # a failed render
@@ -1271,9 +1268,7 @@ def material_notes(S: Search, chosen: dict, fronts: Dict[str, dict]) -> Tuple[Li
         alt = _alternative(S, part, opt, fronts[part]["options"], dbase["config"])
         if alt is None:
             continue
-        cfg = dict(dbase["config"], **{part: alt})
-        c = get(_deferred_label(cfg), _deferred_settings(cfg), dbase["spp"],
-                dbase["multiscatter"], dbase.get("ms"), cfg)
+        c = get_deferred(dict(dbase["config"], **{part: alt}))
         if c.get("error"):
             continue
         exact = _is_exact(part, opt)
@@ -1310,10 +1305,8 @@ def material_notes(S: Search, chosen: dict, fronts: Dict[str, dict]) -> Tuple[Li
     if sss_mats and dbase is not None and "sss" in (dbase.get("config") or {}):
         variants = []
         for o in fronts["sss"]["options"]:
-            cfg = dict(dbase["config"], sss=o)
-            c = dbase if o == dbase["config"]["sss"] else get(
-                _deferred_label(cfg), _deferred_settings(cfg), dbase["spp"],
-                dbase["multiscatter"], dbase.get("ms"), cfg)
+            c = dbase if o == dbase["config"]["sss"] else get_deferred(
+                dict(dbase["config"], sss=o))
             knobs = ", ".join("%s %s" % (k, v) for k, v in o.items()
                               if k != "sss" and not (o["sss"] == "none" and k == "sss_taps"))
             variants.append(("sss=%s%s" % (o["sss"], " (%s)" % knobs if knobs else ""), c))
@@ -1349,8 +1342,7 @@ def material_notes(S: Search, chosen: dict, fronts: Dict[str, dict]) -> Tuple[Li
                           "chosen": mine[0], "errors": {name: e for name, e, _ in errs},
                           "keep": mine[1] <= tol, "error_chosen": mine[1],
                           "pixels": m["pixels"], "text": text})
-    used["renders"] = len(S.extras) - n_before
-    used["reused"] = len(reused)
+    used = {"renders": len(S.extras) - n_before, "reused": len(reused)}
     used["materials"] = [{"material": m["label"], "model": m["model"], "pixels": m["pixels"],
                           "shapes": m["shapes"], metric: e_chosen[m["label"]]} for m in mats]
     return notes, used
@@ -1459,10 +1451,7 @@ def recommend(scene=None, flip: Optional[float] = None, relmse: Optional[float] 
             max_ref_spp=max_ref_spp if max_ref_spp is not None else MAX_REF_SPP)
         S = Search(source, reference, metric, float(tol), time_budget, int(repeats), bar,
                    has["max_depth"])
-        if ms_ref is not None:
-            S.scenes[(frozenset(ms_ref), None)] = ref_scene
-        else:
-            S.scenes[(None, None)] = base
+        S.scenes[(None if ms_ref is None else frozenset(ms_ref), None)] = ref_scene
         try:
             # path_ref first: the fastest of its candidates within tolerance
             # bounds the deferred search (Search.bound)

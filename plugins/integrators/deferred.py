@@ -392,6 +392,12 @@ def material_model(inst) -> tuple:
     return MODEL_OTHER
 
 
+def _block_mean(cls, value, n):
+    """The mean of each block of ``n`` consecutive lanes of ``value`` (the
+    copies of one shading point made by DeferredIntegrator._replicated_hits), as ``cls``."""
+    return cls(dr.block_sum(value, n)) * (1.0 / n) if n > 1 else value
+
+
 def _is_subsurface(bsdf):
     """Per lane: whether the BSDF is a subsurface medium (a vectorised
     dispatch on the instances' model keys; False on a miss)."""
@@ -969,7 +975,7 @@ class DeferredIntegrator(ADIntegrator):
                 nrm = dr.select(mi.Frame3f.cos_theta(si_r.wi) < 0, -nrm, nrm)
                 vis = visibility_raytraced(scene, si_r, nrm, u,
                                            None if self.ao_radius < 0 else self.ao_radius, act)
-                return mi.Float(dr.block_sum(vis, n)) * (1.0 / n) if n > 1 else vis
+                return _block_mean(mi.Float, vis, n)
             sensor = self._sensor if self._sensor is not None else scene.sensors()[0]
             img, _ = _ss.ao_image(scene, sensor, self.ao, self.ao_radius,
                                   samples=self.ao_samples, slices=self.ao_slices,
@@ -1230,7 +1236,7 @@ class DeferredIntegrator(ADIntegrator):
                 test = act & (dr.max(dr.detach(c)) > 0)
                 act &= ~scene.ray_test(si_r.spawn_ray_to(ds.p), test)
             c = dr.select(act, c, 0.0)
-            c = mi.Spectrum(dr.block_sum(c, n)) * (1.0 / n) if n > 1 else c
+            c = _block_mean(mi.Spectrum, c, n)
             vis = self._technique_visibility(scene, si, e, mask)
             out += c if vis is None else c * vis
         return out
@@ -1583,7 +1589,7 @@ class DeferredIntegrator(ADIntegrator):
         c_b = dr.select(act_b, finite(w_b * Le * mis_b), 0.0)
 
         total = c_em + c_b
-        return mi.Spectrum(dr.block_sum(total, n)) * (1.0 / n) if n > 1 else total
+        return _block_mean(mi.Spectrum, total, n)
 
 
 PLUGINS = {PLUGIN: DeferredIntegrator}

@@ -665,8 +665,9 @@ class DeferredIntegrator(ADIntegrator):
         return self.shadows not in ("raytraced", "none") and not e.is_environment()
 
     def _shadow(self, scene, e):
-        """The shadow technique of emitter ``e`` (plugins.integrators._shadows,
-        built once and cached there)."""
+        """The shadow technique of emitter ``e`` (plugins.integrators._shadows),
+        built once per render: kept in self._shadow_cache, which _release
+        empties when the render ends."""
         from plugins.integrators._shadows import build_shadow
         if self._shadow_cache is None:
             self._shadow_cache = {}

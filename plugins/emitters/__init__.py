@@ -51,10 +51,7 @@ def describe(emitter) -> dict:
     reports "Emitter")."""
     method = getattr(emitter, "describe", None)
     if callable(method):
-        d = method()
-        if d.get("type") == "spot":
-            d.setdefault("falloff", FALLOFF_SMOOTHSTEP)
-        return d
+        return method()
     if bool(emitter.is_environment()):
         return {"type": "environment", "emitter": emitter,
                 "sampling_weight": float(emitter.sampling_weight())}

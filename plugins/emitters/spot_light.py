@@ -125,11 +125,13 @@ class SpotLight(_pl.PunctualLight):
 
     def describe(self):
         """See ``plugins.emitters.describe``: a point light plus the unit
-        axis ``direction`` and the cone half-angles in radians."""
+        axis ``direction``, the cone half-angles in radians and the
+        ``falloff`` between them (smoothstep in cos theta)."""
+        from plugins.emitters import FALLOFF_SMOOTHSTEP
         d = super().describe()
         d.update(type="spot", direction=self.axis(),
                  inner_angle=dr.deg2rad(self.inner_angle),
-                 outer_angle=dr.deg2rad(self.outer_angle))
+                 outer_angle=dr.deg2rad(self.outer_angle), falloff=FALLOFF_SMOOTHSTEP)
         return d
 
     def to_string(self):

@@ -83,6 +83,7 @@ from __future__ import annotations
 
 import drjit as dr
 
+from . import bounds
 from .arrays import backend
 from .frame import basis_from_normal
 from .rng import make_rng
@@ -222,6 +223,14 @@ def gbuffer_to_view(camera, position, normal, valid):
     return depth, n
 
 
+def usable(depth, normal, valid):
+    """The pixels a screen-space pass reads and writes: ``valid`` ones with
+    a finite depth and a finite normal.  A miss's infinite depth or a
+    zero-area triangle's NaN normal makes its pixel invalid: A = 1 there
+    (not NaN), and no neighbour reads it."""
+    return backend(depth).Bool(valid) & dr.isfinite(depth) & bounds.all_finite(normal)
+
+
 def _pixel_grid(camera, like):
     """(x, y, index) of every pixel of the camera's image, row-major."""
     m = backend(like)
@@ -241,13 +250,13 @@ def _view_points(camera, depth):
 
 def _lookup(camera, u, v, active):
     """Index of the pixel containing continuous position (u, v), and
-    whether it is on the image."""
+    whether it is on the image (false for NaN); the index is clamped to
+    the image for every input."""
     m = backend(u, v)
     W, H = camera.size
     ix, iy = dr.floor(u), dr.floor(v)
     inside = m.Bool(active) & (ix >= 0) & (iy >= 0) & (ix < W) & (iy < H)
-    ixi = m.UInt32(dr.clip(ix, 0, W - 1))
-    iyi = m.UInt32(dr.clip(iy, 0, H - 1))
+    ixi, iyi = bounds.cell(ix, W), bounds.cell(iy, H)
     return iyi * W + ixi, ixi, iyi, inside
 
 
@@ -283,7 +292,7 @@ def ssao(depth, normal, valid, camera, radius, samples=16, thickness=None, seed=
     m = backend(depth)
     W, H = camera.size
     _, _, idx = _pixel_grid(camera, depth)
-    valid = m.Bool(valid)
+    valid = usable(depth, normal, valid)
     p = _view_points(camera, depth)
     s_axis, t_axis = basis_from_normal(normal)
     rng = make_rng(idx, dr.opaque(m.UInt32, seed), SALT_SSAO)
@@ -332,7 +341,7 @@ def gtao(depth, normal, valid, camera, radius, slices=4, steps=8, thickness=None
     [0, 1] (1 where not valid)."""
     m = backend(depth)
     _, _, idx = _pixel_grid(camera, depth)
-    valid = m.Bool(valid)
+    valid = usable(depth, normal, valid)
     p = _view_points(camera, depth)
     v = camera.view_vector(p)
     n = normal
@@ -411,7 +420,7 @@ def blur_depth_aware(ao, depth, normal, valid, camera, radius_px=2):
     m = backend(depth)
     W, H = camera.size
     x, y, _ = _pixel_grid(camera, depth)
-    valid = m.Bool(valid)
+    valid = usable(depth, normal, valid) & dr.isfinite(ao)
     p = _view_points(camera, depth)
     sigma = BLUR_SIGMA_PIXELS / camera.pixels_per_unit(depth)
     inv_s2 = dr.rcp(dr.square(sigma))
@@ -422,7 +431,7 @@ def blur_depth_aware(ao, depth, normal, valid, camera, radius_px=2):
             # (offsets opaque: one kernel for every tap, compiled once)
             xa, yb = xi + dr.opaque(m.Int32, a), yi + dr.opaque(m.Int32, b)
             inside = valid & (xa >= 0) & (yb >= 0) & (xa < W) & (yb < H)
-            j = m.UInt32(dr.clip(yb, 0, H - 1) * W + dr.clip(xa, 0, W - 1))
+            j = m.UInt32(dr.clip(yb, 0, H - 1) * W + dr.clip(xa, 0, W - 1))   # in bounds: Int32 (no NaN), clipped
             inside &= dr.gather(m.Bool, valid, j, inside)
             zj = dr.gather(m.Float, depth, j, inside)
             nj = dr.gather(m.Array3f, normal, j, inside)

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import drjit as dr
 
+from . import bounds
 from .arrays import backend
 
 #: Least |cos| between a sample's view ray and the pixel's normal for the
@@ -80,8 +81,7 @@ def contact_shadow(camera, depth, normal_view, valid, p_world, l_world, length, 
         q = m.Array3f(p[0] + t * l[0], p[1] + t * l[1], p[2] + t * l[2])
         u, v, z = camera.project(q)
         inside = (u >= 0) & (u < W) & (v >= 0) & (v < H) & (z > 0)
-        i = m.UInt32(dr.clip(dr.floor(u), 0, W - 1))
-        j = m.UInt32(dr.clip(dr.floor(v), 0, H - 1))
+        i, j = bounds.cell(u, W), bounds.cell(v, H)      # NaN -> 0, and masked below
         idx = j * W + i
         ok = inside & dr.gather(m.Bool, valid, idx, inside)
         z_s = surface_depth(camera, depth, normal_view, idx, q, ok)

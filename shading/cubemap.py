@@ -46,7 +46,7 @@ import math
 import drjit as dr
 import numpy as np
 
-from . import microfacet, pbr
+from . import bounds, microfacet, pbr
 from .frame import to_world
 from .sh import SUPERSAMPLE, _module, cell_mean_radiance, radiance_numpy, sphere_quadrature
 
@@ -160,7 +160,7 @@ def face_coords(d):
     major = dr.select(is_x, ax, dr.select(is_y, ay, az))
     u = [m.Float(FACES[:, 1, i]) for i in range(3)]
     v = [m.Float(FACES[:, 2, i]) for i in range(3)]
-    g = [dr.gather(m.Float, a, face) for a in u + v]
+    g = [dr.gather(m.Float, a, face) for a in u + v]   # in bounds: face is 0..5 by select
     s = (d.x * g[0] + d.y * g[1] + d.z * g[2]) / major
     t = (d.x * g[3] + d.y * g[4] + d.z * g[5]) / major
     return face, s, t
@@ -192,14 +192,22 @@ class _CubeStack:
         self._res = module.Float(np.array(self.res, dtype=np.float32))
 
     def lookup(self, d, level):
-        """Bilinear RGB at directions d in level ``level`` (UInt32 per lane)."""
+        """Bilinear RGB at directions d in level ``level`` (UInt32 per lane,
+        clamped to the last level).  A direction that is zero or not finite
+        (a camera ray that hit nothing, a degenerate normal) reads nothing
+        and gives 0."""
         m = self.module
+        ok = bounds.all_finite(d) & (dr.maximum(dr.maximum(dr.abs(d.x), dr.abs(d.y)),
+                                                dr.abs(d.z)) > 0)
+        d = dr.select(ok, d, m.Array3f(0.0, 0.0, 1.0))
         face, s, t = face_coords(d)
-        r = dr.gather(m.Float, self._res, level)
-        off = dr.gather(m.UInt32, self._off, level)
+        level = dr.minimum(m.UInt32(level), len(self.res) - 1)
+        r = dr.gather(m.Float, self._res, level)       # in bounds: level clamped above
+        off = dr.gather(m.UInt32, self._off, level)    # in bounds: level clamped above
         width = r + 2.0 * self.pad
-        x = dr.clip(0.5 * (s + 1.0) * r - 0.5 + self.pad, 0.0, width - 1.0)
-        y = dr.clip(0.5 * (t + 1.0) * r - 0.5 + self.pad, 0.0, width - 1.0)
+        # s, t are finite and in [-1, 1] for finite non-zero d (up to rounding)
+        x = bounds.clamp(0.5 * (s + 1.0) * r - 0.5 + self.pad, 0.0, width - 1.0)
+        y = bounds.clamp(0.5 * (t + 1.0) * r - 0.5 + self.pad, 0.0, width - 1.0)
         x0 = dr.minimum(dr.floor(x), width - 2.0)
         y0 = dr.minimum(dr.floor(y), width - 2.0)
         fx, fy = x - x0, y - y0
@@ -211,7 +219,7 @@ class _CubeStack:
         for idx, wt in corners:
             base = off + 3 * idx
             for c in range(3):
-                rgb[c] = dr.fma(dr.gather(m.Float, self.data, base + c), wt, rgb[c])
+                rgb[c] = dr.fma(dr.gather(m.Float, self.data, base + c, ok), wt, rgb[c])
         return m.Array3f(*rgb)
 
 
@@ -276,7 +284,8 @@ class CubeMap:
 
     def lookup(self, d):
         """Seamless bilinear RGB at directions d (Array3f, any length, not
-        necessarily normalised); equals the texel at its centre."""
+        necessarily normalised); equals the texel at its centre.  0 where d
+        is zero or not finite."""
         return self._stack.lookup(d, dr.zeros(self.module.UInt32, dr.width(d)))
 
 
@@ -333,7 +342,9 @@ def irradiance_map(radiance, res=32, n=N_IRRADIANCE, like=None, supersample=SUPE
     for a in range(0, T, per_chunk):
         idx = dr.arange(m.UInt32, (min(T, a + per_chunk) - a) * Q)
         t, q = idx // Q + a, idx % Q
+        # in bounds: t < T (the chunk stops at T), q < Q (idx % Q)
         cos = dr.maximum(dr.dot(dr.gather(m.Array3f, nrm, t), dr.gather(m.Array3f, omega, q)), 0.0)
+        # in bounds: q < Q, as above
         E.append(np.array(dr.block_sum(dr.gather(m.Array3f, weighted, q) * cos, Q), dtype=np.float64))
     E = np.concatenate(E, axis=1).T
     return CubeMap(E.reshape(6, res, res, 3), like)
@@ -375,14 +386,15 @@ class PrefilteredMap:
 
     def lookup(self, d, roughness):
         """Prefiltered radiance at directions d and roughness (Float or
-        number, clamped to [0, 1]): Array3f of d's backend."""
+        number, clamped to [0, 1]; NaN reads level 0): Array3f of d's
+        backend, 0 where d is zero or not finite."""
         m = self.module
         n = len(self.levels)
-        r = dr.clip(m.Float(roughness) + dr.zeros(m.Float, dr.width(d)), 0.0, 1.0)
+        r = bounds.clamp(m.Float(roughness) + dr.zeros(m.Float, dr.width(d)), 0.0, 1.0)
         x = r * (n - 1)
         k0 = dr.minimum(dr.floor(x), max(n - 2, 0))
         t = x - k0
-        k0 = m.UInt32(k0)
+        k0 = m.UInt32(k0)                                      # r in [0, 1]: k0 <= n - 2
         k1 = dr.minimum(k0 + 1, n - 1)
         return dr.lerp(self._stack.lookup(d, k0), self._stack.lookup(d, k1), t)
 
@@ -468,7 +480,8 @@ def _prefilter_texels(m, normals, alpha, samples, u1, u2, source, n_mips, omega_
     idx = dr.arange(m.UInt32, T * samples)
     texel, i = idx // samples, idx % samples
     nrm = m.Array3f(*(m.Float(c) for c in normals.T))
-    n = dr.gather(m.Array3f, nrm, texel)
+    n = dr.gather(m.Array3f, nrm, texel)           # in bounds: texel < T (idx < T * samples)
+    # in bounds: i = idx % samples, u1 and u2 hold ``samples`` points
     uu = m.Array2f(dr.gather(m.Float, u1, i), dr.gather(m.Float, u2, i))
     up = m.Array3f(0.0, 0.0, 1.0)                               # n = v in the local frame
     h_local = microfacet.sample_vndf_ggx(up, alpha, alpha, uu)
@@ -477,7 +490,7 @@ def _prefilter_texels(m, normals, alpha, samples, u1, u2, source, n_mips, omega_
     cos_l = l_local.z
     # Density of l: G1(v) D(h) / (4 cos theta_v) = D(h) / 4 at v = n.
     pdf = microfacet.pdf_vndf_reflect_ggx(up, l_local, alpha, alpha)
-    lod = dr.clip(fis_lod(pdf, samples, omega_p, lod_bias), 0.0, n_mips - 1.0)
+    lod = bounds.clamp(fis_lod(pdf, samples, omega_p, lod_bias), 0.0, n_mips - 1.0)
     l0 = dr.minimum(dr.floor(lod), max(n_mips - 2, 0))
     lt = lod - l0
     l0 = m.UInt32(l0)

@@ -30,6 +30,7 @@ from __future__ import annotations
 import drjit as dr
 import numpy as np
 
+from . import bounds
 from . import phong as model
 from .arrays import backend
 from .cubemap import hammersley
@@ -88,19 +89,20 @@ def albedo_lobe(lobe, normalized, cos_theta_i, n):
 
     Args: lobe 'phong' or 'blinn_phong'; normalized (bool); cos_theta_i
     (Float, clamped to [0, 1]); n (Float exponent, clamped to [0,
-    EXPONENT_MAX]).  Returns Float of cos_theta_i's backend; 0 at mu = 0
+    EXPONENT_MAX]); NaN in either reads the table's first node.  Returns Float of cos_theta_i's backend; 0 at mu = 0
     is not enforced (the table's first row is mu = 1e-4)."""
     m = backend(cos_theta_i)
     tab = table(lobe, normalized, m)
     data = m.Float(tab.ravel())
-    x = dr.sqrt(dr.clip(cos_theta_i, 0.0, 1.0)) * (MU_NODES - 1)
-    y = dr.log2(1.0 + dr.clip(n, 0.0, model.EXPONENT_MAX)) * ((N_NODES - 1) / _T_MAX)
+    x = dr.sqrt(bounds.clamp(cos_theta_i, 0.0, 1.0)) * (MU_NODES - 1)
+    y = dr.log2(1.0 + bounds.clamp(n, 0.0, model.EXPONENT_MAX)) * ((N_NODES - 1) / _T_MAX)
     x0 = dr.minimum(dr.floor(x), MU_NODES - 2)
     y0 = dr.minimum(dr.floor(y), N_NODES - 2)
     tx, ty = x - x0, y - y0
     i0, j0 = m.UInt32(x0), m.UInt32(y0)
 
     def at(i, j):
+        # in bounds: x, y are clamped (NaN -> 0) so i <= MU_NODES - 1, j <= N_NODES - 1
         return dr.gather(m.Float, data, i * N_NODES + j)
     a0 = dr.lerp(at(i0, j0), at(i0, j0 + 1), ty)
     a1 = dr.lerp(at(i0 + 1, j0), at(i0 + 1, j0 + 1), ty)

@@ -19,7 +19,8 @@ own extent (two fields may sample one axis at different resolutions).
 Transforms (``TRANSFORMS``): ``linear`` (x = t) and ``sqrt`` (x = sqrt(t),
 nodes crowded toward v = lo, e.g. grazing cos theta).
 
-Lookups are multilinear, clamp outside the range, are differentiable in the
+Lookups are multilinear, clamp outside the range (NaN reads the axis' first
+node, so a lookup is finite for every input), are differentiable in the
 coordinates (piecewise linear; the cell index is detached) and run on the
 backend of their arguments; each field is uploaded once per backend and
 kept (``Table`` caches it).  Only Dr.Jit and numpy are needed: no Mitsuba
@@ -36,6 +37,7 @@ from typing import Dict
 import drjit as dr
 import numpy as np
 
+from . import bounds
 from .arrays import backend
 from .tables import load_npz
 
@@ -117,10 +119,11 @@ class Table:
         return self._device[key]
 
     def coordinate(self, axis: str, value):
-        """Table coordinate x in [0, 1] of ``value`` on ``axis`` (clamped)."""
+        """Table coordinate x in [0, 1] of ``value`` on ``axis`` (clamped;
+        NaN gives 0, the axis' first node)."""
         a = self.axes[axis]
         lo, hi = a["range"]
-        t = dr.clip((value - lo) / (hi - lo), 0.0, 1.0)
+        t = bounds.clamp((value - lo) / (hi - lo), 0.0, 1.0)
         return TRANSFORMS[a["transform"]](t)
 
     def lookup(self, field: str, *values):
@@ -146,8 +149,8 @@ def lerp_nd(table, shape, coords, module):
     coordinates (the cell index is detached)."""
     idx, frac = [], []
     for c, n in zip(coords, shape):
-        f = dr.clip(c, 0.0, 1.0) * (n - 1)
-        i = dr.minimum(module.UInt32(dr.floor(dr.detach(f))), n - 2)
+        f = bounds.clamp(c, 0.0, 1.0) * (n - 1)
+        i = dr.minimum(module.UInt32(dr.floor(dr.detach(f))), n - 2)   # in bounds: f in [0, n-1]
         idx.append(i)
         frac.append(f - module.Float(i))
     strides = [int(np.prod(shape[k + 1:])) for k in range(len(shape))]
@@ -157,6 +160,7 @@ def lerp_nd(table, shape, coords, module):
 
     def corner(axis, offset):
         if axis == len(shape):
+            # in bounds: each idx <= n - 2 of its axis, so base + offset < prod(shape)
             return dr.gather(module.Float, table, base + offset if offset else base)
         return dr.lerp(corner(axis + 1, offset), corner(axis + 1, offset + strides[axis]),
                        frac[axis])

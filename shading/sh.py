@@ -57,6 +57,7 @@ import sys
 import drjit as dr
 import numpy as np
 
+from . import bounds
 from .arrays import DEFAULT_MODULE, backend
 
 #: Default Gauss-Legendre nodes per hemisphere for sh_project: 64 x 2 z-nodes
@@ -335,7 +336,8 @@ def sh_eval(coeffs, d, clamp=True):
         clamp: clamp the result at 0 (a band-limited irradiance can ring
             below zero: pass False to see it).
     Returns:
-        Array3f of d's backend (detached coefficients; differentiable in d).
+        Array3f of d's backend (detached coefficients; differentiable in d);
+        0 where d is not finite.
     """
     c = np.asarray(coeffs, dtype=np.float64)
     if c.ndim != 2 or c.shape[1] != 3:
@@ -348,7 +350,9 @@ def sh_eval(coeffs, d, clamp=True):
     coeff = Float(c.reshape(-1).astype(np.float32))
     for k, y in enumerate(basis):
         for ch in range(3):
+            # in bounds: 3 k + ch < 3 sh_count(order), the size of coeff
             rgb[ch] = dr.fma(y, dr.gather(Float, coeff, 3 * k + ch), rgb[ch])
     if clamp:
         rgb = [dr.maximum(v, 0.0) for v in rgb]
-    return backend(d).Array3f(*rgb)
+    ok = bounds.all_finite(d)
+    return backend(d).Array3f(*(dr.select(ok, v, 0.0) for v in rgb))

@@ -70,6 +70,7 @@ import math
 
 import drjit as dr
 
+from . import bounds
 from .arrays import backend
 
 #: Depth a texel stores when its ray hits nothing (finite: averages of
@@ -200,26 +201,26 @@ def peter_panning_gap(bias, sin_theta):
 
 def texel_index(face, x, y, res):
     """Flat index of the texel holding continuous texel coordinates (x, y)
-    of ``face`` (nearest: floor, clamped to the face)."""
-    m = backend(x, y)
-    i = m.UInt32(dr.clip(dr.floor(x), 0, res - 1))
-    j = m.UInt32(dr.clip(dr.floor(y), 0, res - 1))
-    return (m.UInt32(face) * res + j) * res + i
+    of ``face`` (nearest: floor, clamped to the face; NaN reads texel 0 of
+    the face).  ``face`` must be < the map's face count (the projections'
+    ``locate`` returns 0, or 0..5 for a cube)."""
+    i = bounds.cell(x, res)
+    j = bounds.cell(y, res)
+    return (backend(x, y).UInt32(face) * res + j) * res + i
 
 
 def bilinear_taps(x, y, res):
     """The four texels around (x, y) and their bilinear weights, texel
     centres at integer + 0.5: ((i0, j0, i1, j1), (fx, fy)) with the weight of
     (i1, *) equal to fx.  Indices are clamped to the face (the border
-    texel repeats)."""
-    m = backend(x, y)
-    xs, ys = x - 0.5, y - 0.5
+    texel repeats; NaN coordinates read texel 0)."""
+    # one texel beyond each edge keeps the weights of every finite input;
+    # NaN -> -1 (texel 0, weights finite)
+    xs, ys = bounds.clamp(x - 0.5, -1.0, float(res)), bounds.clamp(y - 0.5, -1.0, float(res))
     x0, y0 = dr.floor(xs), dr.floor(ys)
     fx, fy = xs - x0, ys - y0
-    i0 = m.UInt32(dr.clip(x0, 0, res - 1))
-    i1 = m.UInt32(dr.clip(x0 + 1, 0, res - 1))
-    j0 = m.UInt32(dr.clip(y0, 0, res - 1))
-    j1 = m.UInt32(dr.clip(y0 + 1, 0, res - 1))
+    i0, i1 = bounds.cell(x0, res), bounds.cell(x0 + 1, res)
+    j0, j1 = bounds.cell(y0, res), bounds.cell(y0 + 1, res)
     return (i0, j0, i1, j1), (fx, fy)
 
 
@@ -231,6 +232,7 @@ def depth_test(d_receiver, d_map, bias):
 def lookup_nearest(depth_map, res, face, x, y, d_receiver, bias, active=True):
     """Hard shadow: one comparison with the nearest texel."""
     m = backend(x, y, d_receiver)
+    # in bounds: texel_index clamps to the face
     d = dr.gather(m.Float, depth_map, texel_index(face, x, y, res), active)
     return depth_test(d_receiver, d, bias)
 
@@ -243,6 +245,7 @@ def lookup_bilinear(depth_map, res, face, x, y, d_receiver, bias, active=True):
     base = m.UInt32(face) * (res * res)
 
     def cmp(i, j):
+        # in bounds: bilinear_taps clamps i, j to the face
         return depth_test(d_receiver, dr.gather(m.Float, depth_map, base + j * res + i, active),
                           bias)
     top = cmp(i0, j0) * (1.0 - fx) + cmp(i1, j0) * fx
@@ -324,6 +327,7 @@ def lookup_pcss(depth_map, res, face, x, y, d_receiver, bias, slope, light_size,
     total, count = m.Float(0.0), m.Float(0.0)
     for ox in _grid(search_samples):
         for oy in _grid(search_samples):
+            # in bounds: texel_index clamps to the face
             d = dr.gather(m.Float, depth_map,
                           texel_index(face, x + ox * r_search, y + oy * r_search, res), active)
             blocker = d < d_receiver - b_search

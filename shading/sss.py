@@ -32,7 +32,7 @@ from __future__ import annotations
 import drjit as dr
 import numpy as np
 
-from . import lut
+from . import bounds, lut
 from .arrays import backend
 from .frame import to_world
 
@@ -134,13 +134,13 @@ def single_scattering_albedo(albedo, g=0.0):
     # both ends.  Outside [0, 1] the clamp's 0 is right.
     tab = lut.table("sss_albedo")
     m = backend(albedo)
-    a = m.Float(albedo)
+    a = bounds.finite(m.Float(albedo))        # NaN albedo reads as 0, never NaN
     a_det = dr.detach(a)
     s_det = tab.lookup("s", a_det)
     n = tab.shape("s")[0]
-    f = dr.clip(a_det, 0.0, 1.0) * (n - 1)
-    i = dr.minimum(m.UInt32(dr.floor(f)), n - 2)
+    i = dr.minimum(bounds.cell(a_det * (n - 1), n), n - 2)
     nodes = tab.device_array("s", m)
+    # in bounds: i <= n - 2, and the table has n nodes
     slope = (dr.gather(m.Float, nodes, i + 1) - dr.gather(m.Float, nodes, i)) * (n - 1)
     slope = dr.select((a_det >= 0.0) & (a_det <= 1.0), slope, 0.0)
     s = s_det + slope * (a - a_det)

@@ -31,7 +31,7 @@ from __future__ import annotations
 import drjit as dr
 import numpy as np
 
-from . import lut
+from . import bounds, lut
 from .arrays import backend
 from .sss import burley_scale
 
@@ -189,12 +189,14 @@ def _blur_pass(img, depth, valid, d_px, d_world, width, height, horizontal, offs
             acc = m.Float(0.0)
             for corner, cw in ((p0, 1.0 - frac), (p0 + 1.0, frac)):
                 inside = (corner >= 0.0) & (corner <= size - 1.0)
-                k = m.UInt32(dr.clip(corner, 0.0, size - 1.0))
+                k = bounds.cell(corner, size)             # NaN footprint -> 0
                 j = m.UInt32(k + m.UInt32(py) * width) if horizontal else \
                     m.UInt32(m.UInt32(px) + k * width)
+                # in bounds: k < size along the pass, px < width, py < height
                 v = dr.gather(m.Float, img[c], j)
+                # in bounds: j as above
                 z = dr.gather(m.Float, depth, j)
-                ok = inside & dr.gather(m.Bool, valid, j)
+                ok = inside & dr.gather(m.Bool, valid, j)   # in bounds: j as above
                 blend = dr.clip(dr.abs(z - depth) / (follow * d_world[c]), 0.0, 1.0)
                 blend = dr.select(ok, blend, 1.0)
                 acc += cw * dr.lerp(v, centre[c], blend)
@@ -229,7 +231,8 @@ def blur_diffuse(irradiance_img, depth_img, valid, mfp_rgb, pixels_per_unit, *, 
     in pixels over the valid pixels and channels (no banding on wide
     kernels; N_TAPS on narrow ones).  Returns the blurred RGB (a list of
     three Floats turned into the type of ``irradiance_img``), equal to the
-    input where ``valid`` is false.  A constant image over a valid region
+    input where ``valid`` is false (and where the pixel's depth, irradiance
+    or kernel width is not finite, or its mfp is 0).  A constant image over a valid region
     of constant depth is returned unchanged (the weights sum to 1; taps
     off the image or off the material take the centre's value).
     """
@@ -240,7 +243,11 @@ def blur_diffuse(irradiance_img, depth_img, valid, mfp_rgb, pixels_per_unit, *, 
     d_world = [m.Float(mfp_rgb[c]) / burley_scale(m.Float(albedo_rgb[c])) for c in range(3)]
     d_px = [d_world[c] * scale for c in range(3)]
     img = [m.Float(irradiance_img[c]) for c in range(3)]
-    valid = m.Bool(valid)
+    # a pixel with a non-finite depth, irradiance or kernel width, or no width
+    # (mfp 0: nothing to blur), is left as it is and never read by another
+    valid = m.Bool(valid) & dr.isfinite(depth)
+    for c in range(3):
+        valid &= dr.isfinite(img[c]) & dr.isfinite(d_px[c]) & (d_px[c] > 0) & (d_world[c] > 0)
     dr.eval(depth, d_world, d_px, img, valid)
     if n_taps == N_TAPS_AUTO:
         widest = [np.max(np.array(dr.select(valid, d_px[c], 0.0)), initial=0.0)

@@ -22,6 +22,7 @@ import mitsuba as mi
 import numpy as np
 
 from plugins.integrators._common import first_float
+from shading import bounds
 from shading.ao import ambient_occlusion_screen, gbuffer_to_view
 from shading.screen import ScreenCamera
 
@@ -157,7 +158,7 @@ def pixel_index(pos, film):
     x = dr.floor(pos[0] - off[0])
     y = dr.floor(pos[1] - off[1])
     inside = (x >= 0) & (y >= 0) & (x < w) & (y < h)
-    idx = mi.UInt32(dr.clip(y, 0, h - 1)) * w + mi.UInt32(dr.clip(x, 0, w - 1))
+    idx = bounds.cell(y, h) * w + bounds.cell(x, w)      # NaN positions -> pixel 0
     return idx, inside
 
 

@@ -245,7 +245,8 @@ def _shape_id(shape):
 
 
 def _skip_table(scene, skip_shapes):
-    """Bool per shape registry id: True for the shapes rays pass through."""
+    """Bool per shape registry id: True for the shapes rays pass through
+    (one entry past the largest id, False, for every other id)."""
     ids = [_shape_id(s) for s in scene.shapes()]
     table = np.zeros(max(ids) + 2, dtype=bool)
     for s in skip_shapes:
@@ -254,7 +255,9 @@ def _skip_table(scene, skip_shapes):
 
 
 def _skipped(table, si_shape, active):
-    sid = dr.reinterpret_array(mi.UInt32, si_shape)
+    # A shape outside scene.shapes() (one inside an instance) has an id past
+    # the table: it reads the table's last entry, which is always False.
+    sid = dr.minimum(dr.reinterpret_array(mi.UInt32, si_shape), dr.width(table) - 1)
     return dr.gather(mi.Bool, table, sid, active) & active
 
 

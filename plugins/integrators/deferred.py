@@ -835,8 +835,10 @@ class DeferredIntegrator(ADIntegrator):
         idx = dr.arange(mi.UInt32, w * n)
         src = idx // n if n > 1 else idx
         j = idx - src * n
+        # in bounds: src < w; a width-1 si or active broadcasts (Dr.Jit
+        # gathers from a size-1 source return that value)
         si_r = dr.gather(mi.SurfaceInteraction3f, si, src)
-        act = dr.gather(mi.Bool, active, src)
+        act = dr.gather(mi.Bool, active, src)                       # in bounds: as above
         return si_r, act & si_r.is_valid(), src, j
 
     def sample(self, mode, scene, sampler, ray, δL=None, state_in=None, active=True, **kwargs):
@@ -970,6 +972,7 @@ class DeferredIntegrator(ADIntegrator):
             if self.ao == "raytraced":
                 n = self.ao_samples
                 si_r, act, src, j = self._replicated_hits(si, valid, n)
+                # in bounds: src < w, the sampler's wavefront width
                 shift = dr.gather(mi.Point2f, sampler.next_2d(), src)
                 u = _lattice_2d(shift, j, n, LATTICE_G2)
                 nrm = si_r.sh_frame.n
@@ -1219,6 +1222,7 @@ class DeferredIntegrator(ADIntegrator):
         bsdf_r = si_r.bsdf()
         out = dr.zeros(mi.Spectrum, dr.width(mask))
         for e in lights:
+            # in bounds: src < w, the sampler's wavefront width
             shift = dr.gather(mi.Point2f, sampler.next_2d(), src)
             u = _lattice_2d(shift, j, n, LATTICE_G2)
             ds, w = e.sample_direction(si_r, u, act_r)
@@ -1251,6 +1255,7 @@ class DeferredIntegrator(ADIntegrator):
         sees the light's emitting side."""
         n = self.area_samples
         si_r, act_r, src, j = self._replicated_hits(si, mask, n)
+        # in bounds: src < w, the sampler's wavefront width
         shift = dr.gather(mi.Point2f, sampler.next_2d(), src)
         u = _lattice_2d(shift, j, n, LATTICE_G2)
         with dr.suspend_grad():
@@ -1549,9 +1554,10 @@ class DeferredIntegrator(ADIntegrator):
             ctx.type_mask = int(lobes)
         si, act, src, j = self._replicated_hits(si, mask, n)
         bsdf = si.bsdf()
+        # in bounds: src < w, the sampler's wavefront width
         shift_em = dr.gather(mi.Point2f, sampler.next_2d(), src)
-        shift_b2 = dr.gather(mi.Point2f, sampler.next_2d(), src)
-        shift_b1 = dr.gather(mi.Float, sampler.next_1d(), src)
+        shift_b2 = dr.gather(mi.Point2f, sampler.next_2d(), src)    # in bounds: as above
+        shift_b1 = dr.gather(mi.Float, sampler.next_1d(), src)      # in bounds: as above
         u_em = _lattice_2d(shift_em, j, n, LATTICE_G2)
         u_b2 = _lattice_2d(shift_b2, j, n, LATTICE_G3)
         u_b1 = _lattice_1d(shift_b1, j, LATTICE_G1)

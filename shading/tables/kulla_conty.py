@@ -128,9 +128,10 @@ def albedo_terms(mu, roughness, n_quad=N_QUAD):
         iy = cell // n_quad
         ix = cell - iy * n_quad
         u = mi.Point2f((mi.Float(ix) + 0.5) / n_quad, (mi.Float(iy) + 0.5) / n_quad)
+        # in bounds: pair < npairs = stop - start, the slices' length
         m = dr.gather(mi.Float, mi.Float(mu[start:stop].astype(np.float32)), pair)
         a = alpha_from_roughness(
-            dr.gather(mi.Float, mi.Float(roughness[start:stop].astype(np.float32)), pair))
+            dr.gather(mi.Float, mi.Float(roughness[start:stop].astype(np.float32)), pair))  # in bounds: as above
         wi = mi.Vector3f(dr.safe_sqrt(1.0 - m * m), 0.0, m)
         wm = mf.sample_vndf_ggx(wi, a, a, u)
         c = dr.dot(wi, wm)

@@ -231,6 +231,7 @@ def reference_radiance(radiance, n, t, angles_deg, roughness, base_color, metall
         k = min(per, samples - done)
         idx = dr.arange(mi.UInt32, A * k)
         a = idx // k
+        # in bounds: a = idx // k < A, the number of angles
         ang = dr.gather(mi.Float, mi.Float(np.radians(np.asarray(angles_deg, float))), a)
         sin_a, cos_a = dr.sincos(ang)
         wi = mi.Vector3f(-sin_a, 0.0, cos_a)
@@ -388,9 +389,10 @@ def exact_irradiance(radiance, dirs: np.ndarray, n: int) -> np.ndarray:
     nrm = mi.Array3f(*(mi.Float(c) for c in dirs))
     out = []
     for tt, q in _lane_chunks(D, Q):
+        # in bounds: _lane_chunks yields tt < D and q < Q (nrm: D, omega and weighted: Q)
         cos = dr.maximum(dr.dot(dr.gather(mi.Array3f, nrm, tt), dr.gather(mi.Array3f, omega, q)),
                          0.0)
-        out.append(np.array(dr.block_sum(dr.gather(mi.Array3f, weighted, q) * cos, Q),
+        out.append(np.array(dr.block_sum(dr.gather(mi.Array3f, weighted, q) * cos, Q),  # in bounds: q < Q
                             dtype=np.float64))
     return np.concatenate(out, axis=1)
 
@@ -477,12 +479,13 @@ def prefiltered_reference(radiance, dirs: np.ndarray, roughness: float, samples:
     nrm = mi.Array3f(*(mi.Float(c) for c in dirs))
     out = []
     for dd, i in _lane_chunks(D, samples):
+        # in bounds: dd < D (sx, sy, nrm) and i < samples (uh1, uh2), by _lane_chunks
         x = dr.gather(mi.Float, uh1, i) + dr.gather(mi.Float, sx, dd)
-        y = dr.gather(mi.Float, uh2, i) + dr.gather(mi.Float, sy, dd)
+        y = dr.gather(mi.Float, uh2, i) + dr.gather(mi.Float, sy, dd)   # in bounds: as above
         uu = mi.Point2f(x - dr.floor(x), y - dr.floor(y))
         m = sample_vndf_ggx(mi.Vector3f(0, 0, 1), alpha, alpha, uu)
         l_loc = 2.0 * m.z * m - mi.Vector3f(0, 0, 1)
-        n_w = mi.Vector3f(dr.gather(mi.Array3f, nrm, dd))
+        n_w = mi.Vector3f(dr.gather(mi.Array3f, nrm, dd))        # in bounds: dd < D
         fr = mi.Frame3f(n_w)
         l_w = dr.normalize(fr.to_world(l_loc))
         wgt = dr.maximum(l_loc.z, 0.0)

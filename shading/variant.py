@@ -32,6 +32,7 @@ def set_variant(variant: str | None = None) -> str:
                          % (variant, ", ".join(mi.variants())))
     if variant.startswith("llvm_"):
         _llvm.check()
+        _llvm.apply_width_env()         # SHADING_VECTOR_WIDTH: test another CPU's width
     if variant.startswith("cuda_") and not _cuda_usable():
         raise RuntimeError("variant %r needs a usable CUDA device; use 'llvm_ad_rgb'"
                            % variant)

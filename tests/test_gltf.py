@@ -616,7 +616,7 @@ def test_malformed_missing_buffer_and_required_extension_errors(tmp_path):
     node = b.add_node(mesh=b.add_mesh(P, F, N, UV))
     path = b.save(str(tmp_path / "ext.gltf"), [node], external_bin=True)
     os.remove(tmp_path / "ext.bin")
-    _one_line_error(path, "buffer 0", "'ext.bin' not found")
+    _one_line_error(path, "buffers[0].uri", '"ext.bin": file not found')
 
     b.use_extension("KHR_draco_mesh_compression", required=True)
     path = b.save(str(tmp_path / "draco.gltf"), [node])
@@ -634,7 +634,7 @@ def test_malformed_missing_buffer_and_required_extension_errors(tmp_path):
         base64.b64encode(data[:20]).decode()
     p3 = tmp_path / "truncated.gltf"
     p3.write_text(json.dumps(doc))
-    _one_line_error(p3, "buffer 0 holds 20 bytes")
+    _one_line_error(p3, "buffers[0] holds 20 bytes")
 
 
 # ---------------------------------------------------------------------------

@@ -105,6 +105,7 @@ from __future__ import annotations
 import base64
 import hashlib
 import io
+import json
 import math
 import os
 import re
@@ -114,6 +115,9 @@ from dataclasses import dataclass, field
 from typing import Dict, List, Optional
 
 import numpy as np
+
+from . import gltf_validate
+from .gltf_validate import GltfError
 
 #: Luminous efficacy K_m (lm/W) of the candela's definition (555 nm):
 #: photometric value / K_m = radiometric value.
@@ -147,10 +151,6 @@ _MODE_NAMES = {0: "POINTS", 1: "LINES", 2: "LINE_LOOP", 3: "LINE_STRIP"}
 DEFAULT_MATERIAL_ID = "material_default"
 
 _GLB_MAGIC = b"glTF"
-
-
-class GltfError(ValueError):
-    """A glTF file that cannot be imported; one line naming the file."""
 
 
 class GltfWarning(UserWarning):
@@ -190,21 +190,20 @@ class _Reader:
         if not os.path.isfile(path):
             raise GltfError("%s: file not found" % path)
         with open(path, "rb") as f:
-            head = f.read(4)
+            data = f.read()
+        binary = None
+        if data[:4] == _GLB_MAGIC:
+            doc, binary = gltf_validate.read_glb(path, data)
+        else:
+            doc = gltf_validate.read_json(path, data)
+        # the whole document, before any of it is used (gltf_validate)
+        gltf_validate.validate(doc, path, self.dir, None if binary is None else len(binary))
         try:
-            if head == _GLB_MAGIC:
-                self.gltf = pygltflib.GLTF2().load_binary(path)
-            else:
-                self.gltf = pygltflib.GLTF2().load_json(path)
+            self.gltf = pygltflib.GLTF2.gltf_from_json(json.dumps(doc))
+            if binary is not None:
+                self.gltf.set_binary_blob(binary)
         except Exception as e:
-            raise GltfError("%s: not a readable glTF %s file (%s)"
-                            % (path, "binary (GLB)" if head == _GLB_MAGIC else "JSON",
-                               _one_line(e))) from None
-        if self.gltf is None or self.gltf.asset is None:
-            raise GltfError("%s: not a glTF file (no 'asset' object)" % path)
-        version = str(self.gltf.asset.version or "")
-        if not version.startswith("2."):
-            raise GltfError("%s: glTF version %r; only 2.x is supported" % (path, version))
+            raise GltfError("%s: not a readable glTF file (%s)" % (path, _one_line(e))) from None
         self._buffers: Dict[int, bytes] = {}
 
     def fail(self, what: str):
@@ -297,6 +296,10 @@ class _Reader:
         if a.normalized and dtype.kind in "iu":
             # Sec. 3.11: unsigned c / max; signed max(c / max, -1).
             out = np.maximum(out.astype(np.float32) / np.iinfo(dtype).max, -1.0)
+        if out.dtype.kind == "f" and not np.isfinite(out).all():
+            # (the Khronos validator's ACCESSOR_INVALID_FLOAT)
+            self.fail("%s holds %d non-finite values (NaN or Inf)"
+                      % (what, int(np.count_nonzero(~np.isfinite(out)))))
         return out
 
     # -- images (Sec. 3.8.3) ---------------------------------------------------
@@ -365,6 +368,18 @@ def _rigid(m: np.ndarray) -> np.ndarray:
     return out
 
 
+def _far_clip(near: float, zfar) -> float:
+    """zfar, or (glTF: infinite) DEFAULT_FAR_CLIP, kept beyond ``near``
+    (gltf_validate checks zfar > znear when both are given)."""
+    return float(zfar) if zfar else max(DEFAULT_FAR_CLIP, near * 1e3)
+
+
+def _fits_float32(a) -> bool:
+    """Whether every value of ``a`` is finite in float32 (what Mitsuba stores)."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        return bool(np.isfinite(np.asarray(a, dtype=np.float64).astype(np.float32)).all())
+
+
 def _transform(m: np.ndarray):
     import mitsuba as mi
     return mi.ScalarTransform4f(np.asarray(m, dtype=np.float64))
@@ -428,16 +443,18 @@ class _Importer:
         return [i for i in range(len(self.g.nodes or [])) if i not in children]
 
     def walk(self):
-        stack = [(i, np.eye(4), ()) for i in reversed(self.roots())]
+        # gltf_validate made sure the nodes form a forest: no node twice
+        stack = [(i, np.eye(4)) for i in reversed(self.roots())]
         while stack:
-            index, parent, seen = stack.pop()
-            if index in seen:
-                self.r.fail("node %d is its own ancestor" % index)
+            index, parent = stack.pop()
             node = self.r.item("nodes", index)
             world = parent @ node_matrix(node)
+            if not _fits_float32(world):
+                self.r.fail("nodes[%d]: its world transform leaves float32's range "
+                            "(|value| > 3.4e38 or not finite)" % index)
             self.visit(index, node, world)
             for c in reversed(node.children or []):
-                stack.append((c, world, seen + (index,)))
+                stack.append((c, world))
 
     def visit(self, index, node, world):
         if node.skin is not None:
@@ -507,6 +524,8 @@ class _Importer:
             shape["face_normals"] = True  # Sec. 3.7.2.1: no normals -> flat
         self.shapes.append(shape)
         pw = (world[:3, :3] @ P.T.astype(np.float64)).T + world[:3, 3]
+        if not _fits_float32(pw):
+            self.r.fail("%s: its vertices in world space leave float32's range" % what)
         self.points.append(np.array([pw.min(axis=0), pw.max(axis=0)]))
 
     def write_ply(self, P, F, N, UV) -> str:
@@ -710,17 +729,17 @@ class _Importer:
                 self.r.fail("camera %d: orthographic needs non-zero xmag and ymag" % index)
             w, h = self.film_size(abs(float(o.xmag) / float(o.ymag)))
             m = m @ np.diag([abs(float(o.xmag)), abs(float(o.xmag)), 1.0, 1.0])
+            near = float(o.znear or 0.0) or 1e-4
             return {"type": "orthographic", "to_world": _transform(m),
-                    "near_clip": float(o.znear or 0.0) or 1e-4,
-                    "far_clip": float(o.zfar or DEFAULT_FAR_CLIP),
+                    "near_clip": near, "far_clip": _far_clip(near, o.zfar),
                     "sampler": sampler, "film": _film(w, h)}
         p = cam.perspective
         if p is None or not p.yfov:
             self.r.fail("camera %d: perspective needs a yfov" % index)
         w, h = self.film_size(float(p.aspectRatio) if p.aspectRatio else None)
+        near = float(p.znear or 1e-2)
         return {"type": "perspective", "fov": math.degrees(float(p.yfov)), "fov_axis": "y",
-                "near_clip": float(p.znear or 1e-2),
-                "far_clip": float(p.zfar or DEFAULT_FAR_CLIP), "to_world": _transform(m),
+                "near_clip": near, "far_clip": _far_clip(near, p.zfar), "to_world": _transform(m),
                 "sampler": sampler, "film": _film(w, h)}
 
     def pick_camera(self):
@@ -871,8 +890,14 @@ def import_gltf(path, camera=None, resolution=None, spp: int = 64,
         resolution = tuple(int(v) for v in resolution)
     if not luminous_efficacy > 0:
         raise GltfError("luminous_efficacy must be > 0, got %r" % luminous_efficacy)
-    result = _Importer(path, camera, resolution, spp, max_depth, integrator, environment,
-                       cache_dir, luminous_efficacy).run()
+    try:
+        result = _Importer(path, camera, resolution, spp, max_depth, integrator, environment,
+                           cache_dir, luminous_efficacy).run()
+    except GltfError:
+        raise
+    except Exception as e:  # a backstop: gltf_validate should have refused the file first
+        raise GltfError("%s: cannot be imported (%s: %s)"
+                        % (path, type(e).__name__, _one_line(e)[:200])) from None
     result.warnings = ["%s: %s" % (path, w) for w in result.warnings]
     if warn:
         for w in result.warnings:

@@ -87,7 +87,7 @@ from . import bounds
 from .arrays import backend
 from .frame import basis_from_normal
 from .rng import make_rng
-from .warp import square_to_cosine_hemisphere
+from .warp import LATTICE_G2, LATTICE_G3, lattice, square_to_cosine_hemisphere
 
 #: Screen-space methods (ray-traced AO is the integrator's, it needs a scene).
 SCREEN_METHODS = ("ssao", "gtao")
@@ -96,12 +96,6 @@ SCREEN_METHODS = ("ssao", "gtao")
 #: do not share random numbers at one seed.
 SALT_SSAO = 0x55A0
 SALT_GTAO = 0x67A0
-
-#: Rank-1 lattice generators of the SSAO kernel, sample i of N:
-#: frac(shift + (i/N, i G2, i G3)) (Roberts 2018's R-sequence constants
-#: 1/phi_3, 1/phi_3^2 for the other axes, phi_3 the plastic number).
-LATTICE_G2 = 0.7548776662466927
-LATTICE_G3 = 0.5698402909980532
 
 #: SSAO: a sample must lie this far behind the surface, relative to its
 #: depth, to count as occluded: the float32 rounding of a reconstructed
@@ -299,11 +293,8 @@ def ssao(depth, normal, valid, camera, radius, samples=16, thickness=None, seed=
     shift = (rng.next_float32(), rng.next_float32(), rng.next_float32())
 
     def body(i, occluded):
-        fi = m.Float(i)
-        u = []
-        for g, k in zip((1.0 / samples, LATTICE_G2, LATTICE_G3), range(3)):
-            x = shift[k] + fi * g
-            u.append(x - dr.floor(x))
+        # sample i of N: frac(shift + (i/N, i G2, i G3)), shading.warp.lattice
+        u = lattice(shift, i, (1.0 / samples, LATTICE_G2, LATTICE_G3))
         w = kernel_ssao(m.Array3f(*u))
         q = p + radius * (s_axis * w[0] + t_axis * w[1] + normal * w[2])
         qu, qv, qz = camera.project(q)

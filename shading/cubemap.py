@@ -17,7 +17,8 @@ Papers:
   solid angle and Ω_p a source texel's.
 - OpenGL 4.6 core specification, Sec. 8.13, Table 8.19: the face and axis
   convention used here.
-- Hammersley & Handscomb 1964: the point set (i/N, radical inverse of i).
+- Hammersley & Handscomb 1964: the point set (i/N, radical inverse of i),
+  shading.warp.hammersley.
 
 Face convention (OpenGL, Table 8.19).  Faces 0..5 are +X, -X, +Y, -Y, +Z,
 -Z.  Texel (face f, row i, column j) of a res x res face has face
@@ -49,6 +50,7 @@ import numpy as np
 from . import bounds, microfacet, pbr
 from .frame import to_world
 from .sh import SUPERSAMPLE, _module, cell_mean_radiance, radiance_numpy, sphere_quadrature
+from .warp import hammersley
 
 #: Per face: (major axis, s axis U, t axis V), d = major + s U + t V
 #: (OpenGL Table 8.19, see the module docstring).
@@ -353,16 +355,6 @@ def irradiance_map(radiance, res=32, n=N_IRRADIANCE, like=None, supersample=SUPE
 # ---------------------------------------------------------------------------
 # Specular: the split-sum prefiltered map
 # ---------------------------------------------------------------------------
-
-def hammersley(count: int):
-    """Hammersley points (i/N, radical_inverse_2(i)), i < N: numpy (2, N)
-    (Hammersley & Handscomb 1964; Karis 2013 uses the same set)."""
-    i = np.arange(count, dtype=np.uint64)
-    rev = np.zeros_like(i)
-    for b in range(32):
-        rev |= ((i >> np.uint64(b)) & np.uint64(1)) << np.uint64(31 - b)
-    return np.stack([i / max(count, 1), rev.astype(np.float64) / 2.0 ** 32])
-
 
 class PrefilteredMap:
     """Prefiltered radiance per roughness level (Karis 2013), looked up at

@@ -33,7 +33,7 @@ import numpy as np
 from . import bounds
 from . import phong as model
 from .arrays import backend
-from .cubemap import hammersley
+from .warp import hammersley
 
 #: Nodes of sqrt(mu) in [0, 1].
 MU_NODES = 33

@@ -39,6 +39,7 @@ from __future__ import annotations
 
 from typing import Dict, Tuple
 
+import drjit as dr
 import numpy as np
 
 from . import lut
@@ -139,3 +140,22 @@ def ltc_fit_error(roughness, mu, geometry="correlated", size=None):
     table's nodes only where those coincide with committed ones."""
     _check(geometry, size)
     return tuple(_lookup("%s_%s" % (q, geometry), roughness, mu, size) for q in ("l1", "lost"))
+
+
+#: Below this length of the view's projection on the tangent plane (normal
+#: view) the LTC frame's x axis is the shading frame's tangent instead.
+VIEW_PROJ_MIN = 1e-6
+
+
+def ltc_frame(n, v, mu, s_fallback):
+    """The frame the fitted LTCs live in: z = the unit normal ``n``, x
+    toward the projection of the unit view direction ``v`` on the tangent
+    plane (Heitz et al. 2016, Sec. 3.3: the lobe is fitted in that frame,
+    isotropic in the azimuth of v), y = z x x.  ``mu`` = n.v; where v is
+    within VIEW_PROJ_MIN of n, x = ``s_fallback`` (a unit tangent).
+    Returns (x, y, z) of n's type."""
+    t_raw = v - n * mu
+    t_len = dr.norm(t_raw)
+    t1 = dr.select(t_len > VIEW_PROJ_MIN, t_raw / dr.maximum(t_len, VIEW_PROJ_MIN), s_fallback)
+    t2 = dr.cross(n, t1)
+    return t1, t2, n

@@ -1,8 +1,9 @@
 """Look-up tables: load a committed table by name and interpolate it.
 
 The one table API of the project.  Every table in ``shading/data`` is an
-``.npz`` file written by its generator in :mod:`shading.tables` (through
-:func:`shading.tables.save_npz`), whose metadata says how to read it:
+``.npz`` file written by its generator in :mod:`shading.tables` through
+:func:`save_npz` (this module owns the file format), whose metadata says how
+to read it:
 
     meta["lookup"] = {
         "axes":   {"roughness": {"transform": "linear", "range": [0, 1]},
@@ -39,7 +40,6 @@ import numpy as np
 
 from . import bounds
 from .arrays import backend
-from .tables import load_npz
 
 #: Where the committed tables live.
 DATA_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "data")
@@ -60,6 +60,25 @@ class TableError(ValueError):
 def path(name: str) -> str:
     """The file of the committed table ``name`` (``shading/data/<name>.npz``)."""
     return os.path.join(DATA_DIR, name + ".npz")
+
+
+def save_npz(data: dict, path: str) -> None:
+    """Write ``data`` (arrays, plus a JSON-able ``meta`` dict) as a compressed
+    .npz: arrays as float32, ``meta`` as the string array ``meta_json``."""
+    import json
+    arrays = {k: np.asarray(v, dtype=np.float32) for k, v in data.items() if k != "meta"}
+    arrays["meta_json"] = np.array(json.dumps(data["meta"], indent=1, sort_keys=True))
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    np.savez_compressed(path, **arrays)
+
+
+def load_npz(path: str) -> dict:
+    """Read a table written by :func:`save_npz`: its arrays and ``meta``."""
+    import json
+    with np.load(path) as f:
+        out = {k: f[k] for k in f.files if k != "meta_json"}
+        out["meta"] = json.loads(str(f["meta_json"]))
+    return out
 
 
 def names():

@@ -338,3 +338,19 @@ def specular_selection_probability(weight_d, weight_s):
 def pdf_mixture(prob_s, pdf_d, pdf_s):
     """One-sample mixture density: (1 - P_s) p_d + P_s p_s."""
     return (1.0 - prob_s) * pdf_d + prob_s * pdf_s
+
+
+def roughness_equivalent_ggx(n, lobe):
+    """Artist roughness (alpha = roughness^2) of the GGX lobe standing in for
+    a Phong-family lobe of exponent n (the prefiltered map read for it).
+
+    Ref: Walter et al. 2007, "Microfacet Models for Refraction through Rough
+    Surfaces", Sec. 5.2: the Phong microfacet distribution of exponent n_b
+    and Beckmann/GGX of alpha are alike for alpha = sqrt(2 / (n_b + 2)).
+    Blinn-Phong's (N.H)^n is that distribution (n_b = n); Phong's (R.V)^n
+    measures the angle from R, about twice the half-vector angle, so
+    cos^n(2 theta_h) ~ cos^(4n)(theta_h): n_b = 4 n.  ``lobe``: 'phong' or
+    'blinn_phong' (a Python string).  Returns sqrt(alpha) in (0, 1]."""
+    n_b = n * (4.0 if lobe == "phong" else 1.0)
+    alpha = dr.sqrt(2.0 / (dr.maximum(n_b, 0.0) + 2.0))
+    return dr.sqrt(alpha)

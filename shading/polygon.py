@@ -237,3 +237,40 @@ def sphere_silhouette(p, center, radius):
     c = p + w * (1.0 - r2 / dist2_s)
     s, t = basis_from_normal(axis)
     return c, s * rho, t * rho, outside
+
+
+def light_polygons(p, shape, center=None, axes=None, normal=None, radius=None,
+                   two_sided=False, triangles=()):
+    """An area light as the polygons a shading point ``p`` integrates, each
+    with the mask of points on its emitting side and the mask of points
+    inside it: a list of (vertices, side, inside).
+
+    ``shape``: 'rectangle' (``center`` +- ``axes[0]`` +- ``axes[1]``, the
+    half-extent vectors), 'disk' (the area-matched :func:`disk_vertices`
+    of ``center`` and ``axes``), 'sphere' (the silhouette disc of
+    ``center``, ``radius`` seen from p: :func:`sphere_silhouette`; its
+    inside mask is set for p within the sphere, which a two-sided sphere
+    surrounds: its integral there is 1) or 'mesh' (``triangles``, each
+    three vertices, the side from its winding).  One-sided rectangles and
+    disks emit on the side of ``normal``.  Vectors are Dr.Jit 3-vectors
+    of p's backend (a constant may have width 1); ``two_sided`` a Python
+    bool."""
+    m = backend(p[0])
+    never = m.Bool(False)
+    if shape == "sphere":
+        c, u, v, outside = sphere_silhouette(p, center, radius)
+        side = m.Bool(True) if two_sided else outside
+        return [(disk_vertices(c, u, v), side, ~outside)]
+    if shape == "mesh":
+        out = []
+        for q in triangles:
+            n = dr.cross(q[1] - q[0], q[2] - q[0])
+            side = m.Bool(True) if two_sided else dr.dot(p - q[0], n) > 0
+            out.append((list(q), side, never))
+        return out
+    if shape not in ("rectangle", "disk"):
+        raise ValueError("light_polygons: shape = %r; allowed: rectangle, disk, sphere, mesh"
+                         % (shape,))
+    poly = (rectangle_vertices if shape == "rectangle" else disk_vertices)(center, *axes)
+    side = m.Bool(True) if two_sided else dr.dot(p - center, normal) > 0
+    return [(poly, side, never)]

@@ -66,12 +66,12 @@ direction to the light; a plane receiver whose slope runs along a texel axis)
 """
 from __future__ import annotations
 
-import math
-
 import drjit as dr
 
 from . import bounds
 from .arrays import backend
+from .cubemap import FACES as _cube_faces
+from .frame import basis_from_normal
 
 #: Depth a texel stores when its ray hits nothing (finite: averages of
 #: blocker depths must not meet inf * 0).
@@ -92,15 +92,12 @@ PCSS_RADIUS_MAX = 64.0
 #: Least PCSS filter radius in texels (half a texel: the bilinear tap).
 PCSS_RADIUS_MIN = 0.5
 
-#: Face frames of a cube map: (axis, right, up); direction = axis + s right + t up.
-CUBE_FACES = (
-    ((1, 0, 0), (0, 0, -1), (0, 1, 0)),
-    ((-1, 0, 0), (0, 0, 1), (0, 1, 0)),
-    ((0, 1, 0), (1, 0, 0), (0, 0, -1)),
-    ((0, -1, 0), (1, 0, 0), (0, 0, 1)),
-    ((0, 0, 1), (1, 0, 0), (0, 1, 0)),
-    ((0, 0, -1), (-1, 0, 0), (0, 1, 0)),
-)
+#: Face frames of a cube shadow map: (axis, right, up); direction = axis +
+#: s right + t up.  The faces and their order are the cube map's (OpenGL,
+#: shading.cubemap.FACES: major axis, s axis U, t axis V); a shadow map's
+#: rows run up, so up = -V.
+CUBE_FACES = tuple((tuple(int(c) for c in f[0]), tuple(int(c) for c in f[1]),
+                    tuple(int(-c) for c in f[2])) for f in _cube_faces)
 
 
 def _floats(v):
@@ -497,10 +494,8 @@ class CubeProjection:
 
 def orthonormal_basis(n):
     """Two unit vectors completing the unit 3-vector ``n`` (Python floats) to
-    a right-handed frame (Duff et al. 2017, "Building an Orthonormal Basis,
-    Revisited")."""
-    x, y, z = (float(c) for c in n)
-    sign = math.copysign(1.0, z)
-    a = -1.0 / (sign + z)
-    b = x * y * a
-    return (1.0 + sign * x * x * a, sign * b, -sign * x), (b, sign + y * y * a, -y)
+    a right-handed frame: shading.frame.basis_from_normal (Duff et al. 2017)
+    in double precision, as Python floats."""
+    from drjit.scalar import Array3f64
+    s, t = basis_from_normal(Array3f64(*(float(c) for c in n)))
+    return tuple(float(c) for c in s), tuple(float(c) for c in t)

@@ -329,6 +329,31 @@ def _lookup_lut(curvature_d, cos_nl, size):
     return lut.lerp_nd(_lut_device[key], lut_shape(size), coords, m)
 
 
+#: Least |dp/du| (scene units per unit of the parameter) for the curvature
+#: estimate |dn/du| / |dp/du|: below it (a sphere's pole, a degenerate
+#: parametrisation) that axis is left out of the average.
+CURVATURE_DP_MIN = 1e-8
+
+
+def curvature_mean(dp_du, dn_du, dp_dv, dn_dv):
+    """Mean curvature magnitude of a surface from its derivatives (a
+    G-buffer's): k = (|dn/du| / |dp/du| + |dn/dv| / |dp/dv|) / 2.  On a
+    sphere of radius r, dn/du = dp/du / r in every parametrisation, so
+    k = 1/r exactly; on a plane (or a mesh without vertex normals) k = 0.
+    An axis with |dp| < CURVATURE_DP_MIN (a pole) is left out; 0 where
+    both are.  Arguments: 3-vectors (Mitsuba's si.dp_du, si.dn_du, ...,
+    which need RayFlags.dNSdUV); returns a Float, the 1/radius that
+    :func:`preintegrated_diffuse` takes."""
+    m = backend(dp_du[0])
+    total, count = m.Float(0.0), m.Float(0.0)
+    for dp, dn in ((dp_du, dn_du), (dp_dv, dn_dv)):
+        l_p = dr.norm(dp)
+        ok = l_p > CURVATURE_DP_MIN
+        total += dr.select(ok, dr.norm(dn) / dr.maximum(l_p, CURVATURE_DP_MIN), 0.0)
+        count += dr.select(ok, 1.0, 0.0)
+    return dr.select(count > 0, total / dr.maximum(count, 1.0), 0.0)
+
+
 def preintegrated_diffuse(cos_nl, curvature, mfp, albedo, lut_size=None):
     """Pre-integrated diffuse factor (replaces max(0, N.L)), RGB.
 

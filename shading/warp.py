@@ -54,3 +54,45 @@ def square_to_cosine_hemisphere(u):
     p = square_to_disk_concentric(u)
     z = dr.safe_sqrt(1.0 - dr.squared_norm(p))
     return backend(u).Array3f(p.x, p.y, z)
+
+
+# ---------------------------------------------------------------------------
+# A randomly shifted rank-1 lattice (the Monte Carlo samples of one point)
+# ---------------------------------------------------------------------------
+
+#: Generators of the R2 sequence (Roberts 2018, "The Unreasonable
+#: Effectiveness of Quasirandom Sequences"): 1/phi_2 and 1/phi_2^2, with
+#: phi_2 = 1.3247179572... the plastic number (the real root of
+#: x^3 = x + 1), the generalised golden ratio of dimension 2.
+LATTICE_G2 = 0.7548776662466927
+LATTICE_G3 = 0.5698402909980532
+#: A third, independent irrational step for a 1-D lattice: sqrt(2) - 1.
+LATTICE_G1 = 0.41421356237309515
+
+
+def lattice(shift, j, generators):
+    """Sample ``j`` of a randomly shifted rank-1 lattice: the components
+    frac(shift_k + j g_k), one per generator (``shift``: a sequence of
+    Floats, one per component, uniform in [0, 1); ``j``: the sample index,
+    UInt32 or Float).  With g_0 = 1/n the n samples of a point stratify
+    that axis; each sample alone is uniform (the shift is), so an average
+    over them is an unbiased estimate.  Returns a list of Floats in [0, 1)."""
+    m = backend(*shift)
+    fj = m.Float(j)
+    out = []
+    for s, g in zip(shift, generators):
+        x = s + fj * g
+        out.append(x - dr.floor(x))
+    return out
+
+
+def hammersley(count: int):
+    """Hammersley points (i/N, radical_inverse_2(i)), i < N: numpy (2, N)
+    (Hammersley & Handscomb 1964, "Monte Carlo Methods"; Karis 2013 uses the
+    same set for the prefiltered map)."""
+    import numpy as np
+    i = np.arange(count, dtype=np.uint64)
+    rev = np.zeros_like(i)
+    for b in range(32):
+        rev |= ((i >> np.uint64(b)) & np.uint64(1)) << np.uint64(31 - b)
+    return np.stack([i / max(count, 1), rev.astype(np.float64) / 2.0 ** 32])

@@ -222,3 +222,31 @@ def test_dfg_scale_and_bias_split_the_albedo():
         assert np.allclose(np.array(dfg.e_schlick_ggx(mu, mi.Float(r), 1.0)), e, atol=1e-6)
         assert np.allclose(np.array(dfg.e_schlick_ggx(mu, mi.Float(r), 0.0)), np.array(bias))
         assert np.all(np.array(scale) > 0) and np.all(np.array(bias) > 0)
+
+
+#: Modules of shading/ that are not math: the boot (libLLVM, the venv, the
+#: command line's entry) and the variant/plugin registration.
+NOT_MATH = {"__init__", "__main__", "_bootstrap", "_llvm", "variant"}
+
+
+def math_modules():
+    return sorted(f[:-3] for f in os.listdir(os.path.join(ROOT, "shading"))
+                  if f.endswith(".py") and f[:-3] not in NOT_MATH)
+
+
+def test_every_math_module_imports_without_mitsuba():
+    """All of shading/'s math modules (the approximations too: sh, cubemap,
+    ltc, polygon, representative_point, shadowmap, shadow_volume, ao,
+    contact_shadow, screen, sss, sss_screen, ...) import in a process where
+    Mitsuba is never imported."""
+    mods = math_modules()
+    assert len(mods) >= 30, mods
+    code = ("import sys, json, importlib, shading\n"
+            "mods = %r\n"
+            "for m in mods: importlib.import_module('shading.' + m)\n"
+            "print(json.dumps({'mitsuba': 'mitsuba' in sys.modules, 'n': len(mods)}))" % mods)
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         env={**os.environ, "PYTHONPATH": ROOT}, cwd=ROOT, timeout=300)
+    assert res.returncode == 0, res.stderr[-2000:]
+    out = json.loads(res.stdout.strip().splitlines()[-1])
+    assert out == {"mitsuba": False, "n": len(mods)}, out

@@ -27,8 +27,9 @@ methods and the integral are scale-free), so that ratio is the axis.
   toward one direction.
 
 The methods are evaluated by the same functions, with the same weights,
-as ``plugins/integrators/deferred.py`` (``_area_analytic``,
-``_representative_point_pbr``), on Dr.Jit float32 arrays, without Mitsuba:
+as ``plugins/integrators/deferred/area.py`` (the light's polygon from
+shading.polygon.light_polygons), on Dr.Jit float32 arrays, without
+Mitsuba:
 
 - ``ltc`` (Heitz, Dupuy, Hill & Neubelt 2016, "Real-Time Polygonal-Light
   Shading with Linearly Transformed Cosines", Eq. 2 and Sec. 4):
@@ -609,8 +610,9 @@ def _np(x):
 def methods(shape: str, lights, views, roughness, ltc_sizes=LTC_SIZES,
             unclipped: bool = False) -> Dict[str, np.ndarray]:
     """The methods' specular (F = 1) and pbr diffuse (kd 1, F0 0.04) of each
-    (light, view, roughness) lane, computed as plugins/integrators/deferred.py
-    does (_area_analytic, _light_polygons, _representative_point_pbr):
+    (light, view, roughness) lane, from the terms deferred combines
+    (plugins/integrators/deferred/area.py; the polygon from
+    shading.polygon.light_polygons):
 
     - ``ltc<k>`` (k = 64 the committed table, else shading.ltc's ``size``):
       spec = (F0 scale + bias) ltc_integral(P, ltc_inverse(r_eq, mu));
@@ -641,18 +643,16 @@ def methods(shape: str, lights, views, roughness, ltc_sizes=LTC_SIZES,
     zero = _vec(m, np.zeros((N, 3)))
     nz = _vec(m, np.tile([0.0, 0.0, 1.0], (N, 1)))
     mu = vw.z
-    # ---------------------------------------------- the light's polygon, as deferred builds it
+    # ------------- the light's polygon: shading.polygon.light_polygons, deferred's own
+    center = _vec(m, [l["center"] for l in lights])
     if shape == "sphere":
-        c, u, w, _ = poly_m.sphere_silhouette(zero, _vec(m, [l["center"] for l in lights]),
-                                               m.Float(np.array([l["radius"] for l in lights],
-                                                                dtype=np.float32)))
-        poly = poly_m.disk_vertices(c, u, w)
+        radius = m.Float(np.array([l["radius"] for l in lights], dtype=np.float32))
+        (poly, _, _), = poly_m.light_polygons(zero, "sphere", center=center, radius=radius,
+                                              two_sided=True)
     else:
-        c = _vec(m, [l["center"] for l in lights])
-        ax = _vec(m, [l["axes"][0] for l in lights])
-        ay = _vec(m, [l["axes"][1] for l in lights])
-        poly = (poly_m.rectangle_vertices if shape == "rectangle" else poly_m.disk_vertices)(
-            c, ax, ay)
+        axes = [_vec(m, [l["axes"][k] for l in lights]) for k in (0, 1)]
+        (poly, _, _), = poly_m.light_polygons(zero, shape, center=center, axes=axes,
+                                              two_sided=True)
     # LTC frame: x toward the view's projection = the world frame here
     one3 = m.Array3f(1.0, 1.0, 1.0)
     metal = physical_params_pbr(one3, m.Float(1.0), r)                  # F0 = 1: F = 1

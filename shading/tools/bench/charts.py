@@ -23,6 +23,7 @@ from typing import Dict, Iterable, List, Optional, Sequence
 import numpy as np
 
 from .. import plots
+from .metrics import pareto_front  # noqa: F401 (charts draw it; tests read it here)
 
 #: Figure resolution: small committed PNGs.
 DPI = 80
@@ -75,19 +76,6 @@ def grid_axes(ax, fig, im, xt: Sequence[str], yt: Sequence[str], xlabel: str, yl
     if cbar is not None:
         cb.set_label(cbar, fontsize=6)
     return cb
-
-
-def pareto_front(points: Sequence[tuple]) -> List[tuple]:
-    """The points ``(time, error, ...)`` that no other point beats in both
-    time and error, sorted by time (ties: the lower error kept)."""
-    pts = sorted((p for p in points if np.isfinite(p[0]) and np.isfinite(p[1])),
-                 key=lambda p: (p[0], p[1]))
-    front, best = [], float("inf")
-    for p in pts:
-        if p[1] < best:
-            front.append(p)
-            best = p[1]
-    return front
 
 
 def by_method(rows: Iterable[dict]) -> Dict[str, List[dict]]:

@@ -216,7 +216,7 @@ def reference_radiance(radiance, n, t, angles_deg, roughness, base_color, metall
     import drjit as dr
     import mitsuba as mi
     from shading.config import PbrConfig
-    from plugins.integrators._common import mis_weight_power
+    from shading.estimators import mis_weight_power
     from shading.pbr import eval_pbr, pdf_pbr, physical_params_pbr, sample_pbr
     config = PbrConfig()
     b = np.cross(n, t)
@@ -472,7 +472,8 @@ def prefiltered_reference(radiance, dirs: np.ndarray, roughness: float, samples:
     from shading.pbr import alpha_from_roughness
     alpha = float(alpha_from_roughness(roughness))
     D = dirs.shape[1]
-    u = cubemap.hammersley(samples)
+    from shading.warp import hammersley
+    u = hammersley(samples)
     uh1, uh2 = mi.Float(u[0]), mi.Float(u[1])
     rot = mi.PCG32(D, initstate=mi.UInt64(seed), initseq=dr.arange(mi.UInt64, D))
     sx, sy = rot.next_float32(), rot.next_float32()

@@ -26,6 +26,12 @@ import numpy as np
 #: here); a user's own setting wins.
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
+#: Default tolerances: mean LDR-FLIP 0.05 is about where a difference stops
+#: being visible side by side on these small images (FLIP's own scale:
+#: 0 identical, 1 maximal); relMSE 1e-2 is 10 % RMS relative error.  The
+#: bench's report and ``recommend`` both default to them.
+DEFAULT_TOL = {"flip": 0.05, "relmse": 1e-2}
+
 #: relMSE regulariser: keeps near-black reference pixels from dominating
 #: (the value Rousselle et al. use).
 RELMSE_EPS = 1e-2
@@ -86,3 +92,18 @@ def flip(image: np.ndarray, reference: np.ndarray) -> float:
     _, mean, _ = fl.evaluate(ref, test, "LDR", inputsRGB=True, applyMagma=False,
                              computeMeanError=True)
     return float(mean)
+
+
+def pareto_front(points):
+    """The points ``(time, error, ...)`` that no other point beats in both
+    time and error (faster and at least as accurate), sorted by time (ties:
+    the lower error kept); points with a non-finite time or error are left
+    out.  The bench's charts and ``recommend``'s part fronts."""
+    pts = sorted((p for p in points if np.isfinite(p[0]) and np.isfinite(p[1])),
+                 key=lambda p: (p[0], p[1]))
+    front, best = [], float("inf")
+    for p in pts:
+        if p[1] < best:
+            front.append(p)
+            best = p[1]
+    return front

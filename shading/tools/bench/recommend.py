@@ -28,10 +28,7 @@ from typing import Dict, List, Optional
 
 import numpy as np
 
-#: Default tolerances: mean LDR-FLIP 0.05 is about where a difference stops
-#: being visible side by side on these small images (FLIP's own scale:
-#: 0 identical, 1 maximal); relMSE 1e-2 is 10 % RMS relative error.
-DEFAULT_TOL = {"flip": 0.05, "relmse": 1e-2}
+from .metrics import DEFAULT_TOL  # noqa: F401 (the one table of default tolerances)
 
 #: (cheaper method, costlier method, what the costlier one adds): the pairs
 #: :func:`switch_off_rules` judges.

@@ -1,15 +1,17 @@
 """Mitsuba glue: BSDF, emitter and integrator classes that adapt the pure
 models of :mod:`shading`.
 
-Each module under ``plugins.bsdfs``, ``plugins.emitters`` and
-``plugins.integrators`` declares ``PLUGINS = {name: class}``; adding a plugin
-means adding a module, nothing here.  Registration is per Mitsuba variant,
+The plugin modules are listed in :data:`MODULES` (an explicit list, not
+whatever a folder happens to hold); each declares ``PLUGINS = {name:
+class}``, so adding a plugin means adding a module and its line here
+(tests/test_contracts.py checks that every module declaring PLUGINS is
+listed).  The other modules beside them (``_common``, ``shadows``,
+``screen_space``, ...) are helpers.  Registration is per Mitsuba variant,
 so :func:`register_all` must run after every ``mi.set_variant``.
 """
 from __future__ import annotations
 
 import importlib
-import pkgutil
 
 _KINDS = {
     "bsdfs": "register_bsdf",
@@ -17,6 +19,13 @@ _KINDS = {
     "integrators": "register_integrator",
 }
 
+
+#: The plugin modules, per kind (import paths below plugins.<kind>).
+MODULES = {
+    "bsdfs": ("blinn_phong", "ggx_random_walk", "lambert", "pbr", "phong", "subsurface"),
+    "emitters": ("area_light", "directional_light", "point_light", "spot_light"),
+    "integrators": ("ambient_occlusion", "deferred", "path_ref"),
+}
 
 _loaded_for = None  # the variant the plugin modules were last imported for
 
@@ -48,12 +57,10 @@ def plugin_classes() -> dict[str, tuple[str, type]]:
 
 
 def _plugin_modules():
-    """``(kind, module)`` for every plugin module, in a stable order."""
+    """``(kind, module)`` for every plugin module of :data:`MODULES`."""
     for kind in _KINDS:
-        package = importlib.import_module("plugins." + kind)
-        for info in sorted(pkgutil.iter_modules(package.__path__), key=lambda i: i.name):
-            if not info.name.startswith("_"):
-                yield kind, importlib.import_module("plugins.%s.%s" % (kind, info.name))
+        for name in MODULES[kind]:
+            yield kind, importlib.import_module("plugins.%s.%s" % (kind, name))
 
 
 #: Valid ranges of the Mitsuba built-ins one is likely to fit, which cannot

@@ -8,7 +8,10 @@ scene fails at load time with one readable line (Mitsuba wraps it in its own
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
+from typing import Optional
 
+import drjit as dr
 import mitsuba as mi
 import numpy as np
 
@@ -148,3 +151,194 @@ def finish_mixture_sample(bs, wo, value, pdf, valid, chose_glossy, glossy_compon
                                 mi.UInt32(+mi.BSDFFlags.DiffuseReflection))
     weight = value / dr.maximum(pdf, PDF_MIN)
     return bs, dr.select(valid, weight, 0.0)
+
+
+# ---------------------------------------------------------------------------
+# Parameter tables: one row per option, read, checked, printed and
+# documented from the same place
+# ---------------------------------------------------------------------------
+
+def check_int(plugin, name, value, lo):
+    """``value`` as an integer >= lo (a float with an integer value, or a
+    numpy integer, is accepted), with one-line errors naming ``plugin`` and
+    the parameter; lo = -1 is documented as 'infinite'."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        if isinstance(value, float) and value.is_integer():
+            value = int(value)
+        else:
+            raise ParameterError("%s: parameter '%s' = %r must be an integer >= %d"
+                                 % (plugin, name, value, lo))
+    if value < lo:
+        raise ParameterError("%s: parameter '%s' = %d is out of range; allowed: "
+                             "integer >= %d%s" % (plugin, name, value, lo,
+                                                  " (-1 = infinite)" if lo == -1 else ""))
+    return int(value)
+
+
+def get_int(plugin, props, name, default, lo):
+    """The integer property ``name`` of ``props`` (``default`` when absent),
+    checked by check_int."""
+    if name not in props:
+        return default
+    return check_int(plugin, name, props.get(name), lo)
+
+
+def _rgb_value(plugin, name, value):
+    """A non-negative RGB triple from a number (grey) or three numbers."""
+    try:
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            arr = np.full(3, float(value))
+        else:
+            arr = np.asarray(value, dtype=np.float64).ravel()
+            if arr.size == 1:
+                arr = np.full(3, float(arr[0]))
+    except Exception:
+        arr = None
+    if arr is None or arr.size != 3:
+        raise ParameterError("%s: parameter '%s' = %r must be an RGB value or a number >= 0"
+                             % (plugin, name, value))
+    check_range(plugin, name, arr, 0.0, None)
+    return tuple(float(v) for v in arr)
+
+
+@dataclass(frozen=True)
+class Option:
+    """One parameter of a plugin: the row of its table.
+
+    ``kind``: 'choice' (``choices``), 'int', 'float', 'bool', 'rgb' (a
+    number or three, >= 0) or 'optional_float' (None or a float).
+    Numbers lie in [lo, hi] (None: open; ``lo_open``: > lo); ``special``
+    lists values allowed outside that range (-1 'unlimited', 0 'auto'),
+    ``odd`` asks an odd integer.  ``allowed`` overrides the generated text
+    of the table's 'allowed' column; ``doc`` is its one-line meaning."""
+    name: str
+    kind: str
+    default: object
+    doc: str
+    choices: tuple = ()
+    lo: Optional[float] = None
+    hi: Optional[float] = None
+    lo_open: bool = False
+    special: tuple = ()
+    odd: bool = False
+    allowed: str = ""
+
+    def rule(self) -> str:
+        """What is allowed, as the error messages and the table say it."""
+        if self.allowed:
+            return self.allowed
+        if self.kind == "choice":
+            return ", ".join(self.choices)
+        if self.kind == "bool":
+            return "boolean"
+        if self.kind == "rgb":
+            return "RGB (or float) >= 0"
+        what = ("odd integer" if self.odd else "integer") if self.kind == "int" else ""
+        lo, hi = _num(self.lo), _num(self.hi)
+        if self.lo is not None and self.hi is not None:
+            rng = "in [%s, %s]" % (lo, hi)
+        elif self.lo is not None:
+            rng = "%s %s" % (">" if self.lo_open else ">=", lo)
+        elif self.hi is not None:
+            rng = "<= %s" % hi
+        else:
+            rng = ""
+        text = " ".join(t for t in (what, rng) if t)
+        if self.special:
+            text = "%s, or %s" % (text, " or ".join(_num(s) for s in self.special))
+        return text or "a number"
+
+    def read(self, plugin: str, props):
+        """The option's value from ``props`` (its default when absent),
+        or a one-line ParameterError."""
+        if self.name not in props:
+            return self.default
+        return self.check(plugin, props.get(self.name))
+
+    def check(self, plugin: str, value):
+        """``value`` checked and converted (a one-line ParameterError naming
+        ``plugin``, the parameter, the value and what is allowed)."""
+        if self.kind == "choice":
+            if str(value) not in self.choices:
+                raise ParameterError("%s: parameter '%s' = %r is not allowed; choose one of: %s"
+                                     % (plugin, self.name, value, ", ".join(self.choices)))
+            return str(value)
+        if self.kind == "bool":
+            if isinstance(value, str) and value.lower() in ("true", "1", "yes", "false", "0",
+                                                            "no"):
+                return value.lower() in ("true", "1", "yes")
+            if isinstance(value, (bool, int, np.integer)):
+                return bool(value)
+            raise ParameterError("%s: parameter '%s' = %r must be a boolean (true or false)"
+                                 % (plugin, self.name, value))
+        if self.kind == "rgb":
+            return _rgb_value(plugin, self.name, value)
+        if self.kind == "optional_float" and value is None:
+            return None
+        if self.kind == "int":
+            if isinstance(value, bool) or not (isinstance(value, (int, np.integer)) or (
+                    isinstance(value, float) and value.is_integer())):
+                self._fail(plugin, value, "must be an integer")
+            value = int(value)
+        else:
+            try:
+                value = float(value)
+            except (TypeError, ValueError):
+                self._fail(plugin, value, "must be a number")
+        if value in self.special:
+            return value
+        ok = math.isfinite(value) and (self.lo is None or (value > self.lo if self.lo_open
+                                                           else value >= self.lo)) \
+            and (self.hi is None or value <= self.hi) and (not self.odd or value % 2 == 1)
+        if not ok:
+            self._fail(plugin, value, "is out of range")
+        return value
+
+    def _fail(self, plugin, value, what):
+        raise ParameterError("%s: parameter '%s' = %r %s; allowed: %s"
+                             % (plugin, self.name, value, what, self.rule()))
+
+
+def _num(x) -> str:
+    if x is None:
+        return ""
+    return str(int(x)) if float(x).is_integer() else "%g" % x
+
+
+def read_options(plugin: str, props, options, extra_allowed=()) -> dict:
+    """``{name: value}`` of every option of the table ``options`` from
+    ``props``, after rejecting names neither the table nor
+    ``extra_allowed`` knows (one-line errors throughout)."""
+    check_keys(plugin, props, [o.name for o in options] + list(extra_allowed))
+    return {o.name: o.read(plugin, props) for o in options}
+
+
+def options_table(options, width=42) -> str:
+    """The reStructuredText table of ``options`` (name, default, allowed,
+    meaning) for a plugin's docstring and the README."""
+    rows = [(o.name, _default_text(o), o.rule(), o.doc) for o in options]
+    heads = ("name", "default", "allowed", "meaning")
+    widths = [max(len(heads[i]), *(len(r[i]) for r in rows)) for i in range(3)] + [width]
+    rule = " ".join("=" * w for w in widths)
+    out = [rule, " ".join(h.ljust(w) for h, w in zip(heads, widths)), rule]
+    import textwrap
+    for r in rows:
+        lines = textwrap.wrap(r[3], width) or [""]
+        out.append(" ".join(c.ljust(w) for c, w in zip(r[:3], widths[:3])) + " " + lines[0])
+        for more in lines[1:]:
+            out.append(" ".join(" " * w for w in widths[:3]) + " " + more)
+    out.append(rule)
+    return "\n".join(out)
+
+
+def _default_text(o: Option) -> str:
+    if o.kind == "bool":
+        return "true" if o.default else "false"
+    if o.kind == "rgb":
+        d = o.default
+        return _num(d[0]) if len(set(d)) == 1 else ", ".join(_num(v) for v in d)
+    if o.default is None:
+        return "None"
+    if isinstance(o.default, (int, float)):
+        return _num(o.default)
+    return str(o.default)

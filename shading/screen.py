@@ -7,7 +7,7 @@ the rigid world-to-view transform, the projection (perspective: the
 horizontal field of view; orthographic: the extents) and the film's size and
 crop window, in Mitsuba's conventions, so that ``project`` of a point seen
 through pixel (i, j)'s centre returns (i + 0.5, j + 0.5) - the glue
-(``plugins/integrators/_screen_space.camera_from_sensor``) builds one from a
+(``plugins/integrators/screen_space.camera_from_sensor``) builds one from a
 Mitsuba sensor and the tests check it against the sensor's own rays.
 
 Conventions

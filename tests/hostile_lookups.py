@@ -190,7 +190,7 @@ def run_plugins():
     import drjit as dr
     import mitsuba as mi
     import numpy as np
-    from plugins.integrators import _screen_space
+    from plugins.integrators import screen_space as _screen_space
     film = mi.load_dict({"type": "hdrfilm", "width": 5, "height": 4,
                          "crop_offset_x": 1, "crop_width": 3})
     s = mi.Float(SCALARS)

@@ -115,7 +115,7 @@ def _render(scene_dict, spp=None, seed=0):
 
 
 def _gbuffer(scene):
-    from plugins.integrators._screen_space import gbuffer
+    from plugins.integrators.screen_space import gbuffer
     gb = gbuffer(scene, scene.sensors()[0])
     return np.array(gb.position), np.array(gb.valid)
 
@@ -199,7 +199,7 @@ def test_ssao_kernel_is_cosine_distributed():
 def test_ao_at_reads_the_pixel_of_a_film_position():
     """deferred's lookup: film positions (crop offset included) anywhere in
     a pixel read that pixel's value; outside the crop, 1."""
-    from plugins.integrators._screen_space import ao_at
+    from plugins.integrators.screen_space import ao_at
     film = mi.load_dict({"type": "hdrfilm", "width": 10, "height": 8, "crop_offset_x": 2,
                          "crop_offset_y": 1, "crop_width": 5, "crop_height": 4})
     ao = mi.Float(np.arange(20) / 20.0)
@@ -213,7 +213,7 @@ def test_ao_at_reads_the_pixel_of_a_film_position():
 def test_gbuffer_to_view_flips_normals_toward_the_camera():
     """Back-facing G-buffer normals (a two-sided surface seen from behind)
     give the same view normals and the same AO as front-facing ones."""
-    from plugins.integrators._screen_space import camera_from_sensor, gbuffer
+    from plugins.integrators.screen_space import camera_from_sensor, gbuffer
     scene = mi.load_dict(groove_scene(_ao(), _persp(res=16, **GROOVE_PERSP)))
     s = scene.sensors()[0]
     cam, gb = camera_from_sensor(s), gbuffer(scene, s)
@@ -257,7 +257,7 @@ def test_camera_projects_gbuffer_to_pixel_centres(kind):
     """ScreenCamera.project of every G-buffer point (Mitsuba's own rays
     through the pixel centres) returns that pixel's centre, and unproject
     at its depth returns the point."""
-    from plugins.integrators._screen_space import camera_from_sensor, gbuffer
+    from plugins.integrators.screen_space import camera_from_sensor, gbuffer
     if kind == "orthographic":
         sensor = _ortho([1, 3, 2], [0, 0, 0], [0, 1, 0], 1.7, (20, 14))
     else:

@@ -373,3 +373,32 @@ def test_environment_recognised_and_unknown_emitter_is_a_clear_error():
     with pytest.raises(TypeError, match=r"emitter 'projector' has no description; "
                                         r"allowed: point_light"):
         describe(scene.emitters()[0])
+
+
+def test_every_plugin_module_is_listed_and_every_listed_one_declares_plugins():
+    """plugins.MODULES is the one list of plugin modules: a module (or
+    package) under plugins/<kind>/ that declares PLUGINS is in it, and each
+    listed one does."""
+    import ast
+    import importlib
+    import os
+
+    import plugins
+    root = os.path.dirname(plugins.__file__)
+    for kind, listed in plugins.MODULES.items():
+        found = set()
+        for name in os.listdir(os.path.join(root, kind)):
+            path = os.path.join(root, kind, name)
+            if os.path.isdir(path):
+                path = os.path.join(path, "__init__.py")
+                if not os.path.isfile(path):
+                    continue
+            elif not name.endswith(".py") or name == "__init__.py":
+                continue
+            tree = ast.parse(open(path).read())
+            if any(isinstance(n, ast.Assign) and any(getattr(t, "id", None) == "PLUGINS"
+                                                     for t in n.targets) for n in tree.body):
+                found.add(name[:-3] if name.endswith(".py") else name)
+        assert found == set(listed), (kind, sorted(found ^ set(listed)))
+        for name in listed:
+            assert importlib.import_module("plugins.%s.%s" % (kind, name)).PLUGINS

@@ -1,5 +1,5 @@
 """Tests of the shadow techniques: shading.shadowmap, shading.shadow_volume,
-shading.contact_shadow and their glue plugins/integrators/_shadows.
+shading.contact_shadow and their glue plugins/integrators/shadows.
 
 The truth is Mitsuba's own ``scene.ray_test`` shadow ray from the same
 points (``build_shadow('raytraced', ...)``), or closed forms derived here:
@@ -39,7 +39,7 @@ import pytest
 
 from plugins.common import ParameterError
 from plugins.emitters import describe
-from plugins.integrators import _shadows as S
+from plugins.integrators import shadows as S
 from shading import shadow_volume as sv
 from shading import shadowmap as sm
 
@@ -69,7 +69,7 @@ def _box(centre, half, angle=0.0):
 
 
 def _camera_hits(scene):
-    from plugins.integrators._screen_space import pixel_centre_rays
+    from plugins.integrators.screen_space import pixel_centre_rays
     ray, _, _ = pixel_centre_rays(scene.sensors()[0])
     return scene.ray_intersect(ray, ray_flags=mi.RayFlags.All, coherent=True)
 
@@ -655,6 +655,31 @@ def test_contact_no_self_shadow_on_grazing_floor():
     c = np.asarray(cs.visibility(si, describe(scene.emitters()[0])))
     valid = np.asarray(si.is_valid())
     assert valid.sum() > 2000 and np.all(c[valid] == 1.0)
+
+
+def test_contact_march_stops_at_a_point_light_closer_than_contact_length(monkeypatch):
+    """The march toward a point light 0.05 above the floor is 0.05 long, not
+    contact_length = 1: what lies beyond the light cannot shadow it."""
+    import shading.contact_shadow as csm
+    light = {"type": "point_light", "position": [0.0, 0.0, 0.05]}
+    scene = _scene({"floor": _floor(4.0)}, light, width=16, height=12, eye=(0.0, -3.0, 3.0),
+                   target=(0, 0, 0), fov=20)
+    si = _camera_hits(scene)
+    cs = S.ContactShadows(scene, 0, contact_length=1.0, contact_steps=8, thickness=0.5)
+    seen = []
+    real = csm.contact_shadow
+
+    def spy(camera, depth, normal_view, valid, p_world, l_world, length, *rest, **kw):
+        seen.append(np.asarray(dr.detach(length) + 0.0 * p_world[0]))
+        return real(camera, depth, normal_view, valid, p_world, l_world, length, *rest, **kw)
+    monkeypatch.setattr(csm, "contact_shadow", spy)
+    cs.visibility(si, describe(scene.emitters()[0]))
+    valid = np.asarray(si.is_valid())
+    p = np.array([np.asarray(si.p[k]) for k in range(3)]).T
+    dist = np.linalg.norm(p - np.array([0.0, 0.0, 0.05]), axis=1)
+    near = valid & (dist < 0.9)
+    assert near.sum() > 10
+    np.testing.assert_allclose(seen[0][near], dist[near], rtol=1e-5)
 
 
 # --------------------------------------------------------------------------

@@ -74,9 +74,9 @@ def rel_l1(a, b):
 @pytest.mark.parametrize("props, words", [
     ({"sss_taps": 4}, ("'sss_taps'", "4", "odd", "255", "0 (auto")),
     ({"sss_taps": 257}, ("'sss_taps'", "257", "odd", "255")),
-    ({"sss_taps": -1}, ("'sss_taps'", "-1", ">= 0")),
+    ({"sss_taps": -1}, ("'sss_taps'", "-1", "odd integer in [1, 255]", "0 (auto")),
     ({"sss_lut_size": 65}, ("'sss_lut_size'", "65", "[2, 64]")),
-    ({"sss_lut_size": 1}, ("'sss_lut_size'", "1", ">= 2")),
+    ({"sss_lut_size": 1}, ("'sss_lut_size'", "1", "[2, 64]")),
     ({"sss_lut_size": 7.5}, ("'sss_lut_size'", "7.5", "integer")),
 ])
 def test_bad_values_give_one_line_errors(props, words):

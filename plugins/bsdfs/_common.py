@@ -1,6 +1,6 @@
 """Helpers shared by the BSDF plugins.
 
-Not a plugin module (the leading underscore keeps it out of discovery); it
+Not a plugin module (plugins.MODULES lists those); it
 is re-imported with the plugin modules after a variant switch.
 
 Material attributes

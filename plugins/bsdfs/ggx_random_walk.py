@@ -138,6 +138,13 @@ class GGXRandomWalkBSDF(mi.BSDF):
         self.m_alpha = mi.Float(physical_params_pbr(1.0, 1.0, self.m_roughness).alpha_x)
         dr.make_opaque(self.m_alpha)
 
+    def describe(self) -> dict:
+        """The material, as integrators read it (plugins.bsdfs.describe): a
+        reference (a random walk on the microsurface) no approximation
+        models."""
+        return {"model": "ggx_random_walk", "bsdf": self, "parameters": ("roughness", "f0"),
+                "wrappers": ()}
+
     def to_string(self):
         return "GGXRandomWalkBSDF[roughness=%s, f0=%s, max_bounces=%d]" % (
             self.m_roughness, self.m_f0, self.m_max_bounces)

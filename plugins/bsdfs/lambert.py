@@ -89,6 +89,11 @@ class LambertBSDF(mi.BSDF):
     def parameters_changed(self, keys=[]):
         pass  # nothing is derived from the reflectance
 
+    def describe(self) -> dict:
+        """The material, as integrators read it (plugins.bsdfs.describe)."""
+        return {"model": "lambert", "bsdf": self, "parameters": ("reflectance",),
+                "wrappers": ()}
+
     def to_string(self):
         return "LambertBSDF[reflectance=%s]" % self.m_reflectance
 

@@ -204,6 +204,12 @@ class PbrBSDF(mi.BSDF):
         # physical_params_pbr (emissive is not used by eval/sample at all).
         self._set_flags()
 
+    def describe(self) -> dict:
+        """The material, as integrators read it (plugins.bsdfs.describe)."""
+        return {"model": "pbr", "bsdf": self, "config": self.m_config,
+                "parameters": ("base_color", "metallic", "roughness", "anisotropic",
+                               "specular", "ao", "emissive"), "wrappers": ()}
+
     def to_string(self):
         return ("PbrBSDF[base_color=%s, metallic=%s, roughness=%s, anisotropic=%s, "
                 "specular=%s, ao=%s, emissive=%s, geometry=%s, multiscatter=%s, "

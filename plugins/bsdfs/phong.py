@@ -207,6 +207,12 @@ def make_lobe_bsdf(name, lobe):
         def parameters_changed(self, keys=[]):
             pass  # everything is evaluated from the textures at each call
 
+        def describe(self) -> dict:
+            """The material, as integrators read it (plugins.bsdfs.describe)."""
+            return {"model": self.m_lobe, "bsdf": self, "normalized": self.m_normalized,
+                    "parameters": ("diffuse_reflectance", "specular_reflectance", "exponent"),
+                    "wrappers": ()}
+
         def to_string(self):
             return ("%s[diffuse_reflectance=%s, specular_reflectance=%s, exponent=%s, "
                     "normalized=%s]" % (name, self.m_diffuse, self.m_specular,

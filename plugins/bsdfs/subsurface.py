@@ -196,6 +196,13 @@ class SubsurfaceBSDF(mi.BSDF):
     def parameters_changed(self, keys=[]):
         pass  # the boundary depends on ior and roughness only (not traversed)
 
+    def describe(self) -> dict:
+        """The material, as integrators read it (plugins.bsdfs.describe): a
+        medium behind a dielectric boundary; its own eval/sample are the
+        boundary, ``albedo`` and ``mfp`` the medium's."""
+        return {"model": "subsurface", "bsdf": self, "parameters": ("albedo", "mfp"),
+                "method": self.m_method, "wrappers": ()}
+
     def to_string(self):
         return ("SubsurfaceBSDF[albedo=%s, mfp=%s, ior=%g, roughness=%g, anisotropy=%g, "
                 "method=%s]" % (self.m_albedo, self.m_mfp, self.m_ior, self.m_roughness,

@@ -1,4 +1,4 @@
-"""Emitter plugins, one module each (discovered by ``plugins.plugin_classes``).
+"""Emitter plugins, one module each (listed in ``plugins.MODULES``).
 
 :func:`describe` is the one way an integrator that shades without sampling
 (a G-buffer / deferred renderer) reads the lights of a scene: this

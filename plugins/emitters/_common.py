@@ -2,7 +2,7 @@
 vectors, positions, falloff), wavelength sampling, and ``PunctualLight``,
 the body shared by ``point_light`` and ``spot_light``.
 
-Not a plugin module (the leading underscore keeps it out of discovery); it
+Not a plugin module (plugins.MODULES lists those); it
 is re-imported with the plugin modules after a variant switch.
 """
 from __future__ import annotations

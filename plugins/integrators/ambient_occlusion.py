@@ -67,8 +67,8 @@ import mitsuba as mi
 
 from mitsuba.ad.integrators.common import ADIntegrator
 from plugins.common import ParameterError, check_keys, get_bool, get_choice, get_float
-from plugins.integrators._common import get_int
-from plugins.integrators._screen_space import ao_image, first_hit, pixel_centre_rays
+from plugins.common import get_int
+from plugins.integrators.screen_space import ao_image, first_hit, pixel_centre_rays
 from shading.ao import multibounce_gtao
 
 PLUGIN = "ambient_occlusion"

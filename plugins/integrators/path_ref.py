@@ -108,11 +108,11 @@ from __future__ import annotations
 import drjit as dr
 import mitsuba as mi
 
-from plugins.common import check_keys, get_bool
-from plugins.integrators._common import (check_no_geometry_gradients, finite, get_int,
-                                         mis_weight_power, relative_grad,
-                                         scene_has_emissive_bsdf)
+from plugins.common import check_keys, get_bool, get_int
+from plugins.integrators._common import check_no_geometry_gradients, scene_has_emissive_bsdf
+from shading.estimators import finite, mis_weight_power, relative_grad
 from mitsuba.ad.integrators.common import RBIntegrator
+from plugins.bsdfs import describe as describe_material
 from plugins.bsdfs.subsurface import subsurface_shapes
 from shading import sss as sss_math
 
@@ -334,7 +334,8 @@ class PathRefIntegrator(RBIntegrator):
         sss_shapes = subsurface_shapes(scene, PLUGIN)
         sss = len(sss_shapes) > 0
         # ... and the Burley probe only for scenes with a burley one
-        burley_scene = any(getattr(s.bsdf(), "m_method", None) == "burley" for s in sss_shapes)
+        burley_scene = any(describe_material(s.bsdf()).get("method") == "burley"
+                           for s in sss_shapes)
 
         # ----------------------------- Path state -----------------------------
         ray = mi.Ray3f(dr.detach(ray))

@@ -2,7 +2,8 @@
 :class:`shading.screen.ScreenCamera`, the G-buffer through the pixel
 centres, and screen-space ambient occlusion of a scene's camera view.
 
-Not a plugin module (the leading underscore keeps it out of discovery).
+A helper, not a plugin module (plugins.MODULES lists those); public because the
+bench and the tests use it too.
 
 For ``deferred``'s ``ao`` hook: :func:`ao_image` (scene, sensor, method and
 the method's settings -> one A value per pixel of the film's crop window,

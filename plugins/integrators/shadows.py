@@ -4,7 +4,8 @@ light, exact shadow volumes extruded from closed meshes' silhouettes, and
 screen-space contact shadows.  The math is in :mod:`shading.shadowmap`,
 :mod:`shading.shadow_volume` and :mod:`shading.contact_shadow`.
 
-Not a plugin module (the leading underscore keeps it out of discovery).
+A helper, not a plugin module (plugins.MODULES lists those); public because the
+bench and the tests use it too.
 
 Entry points
 ------------
@@ -19,7 +20,7 @@ options, the light's parameter values and the geometry's vertex positions.
 ``ContactShadows(scene, sensor, contact_length, contact_steps, thickness)``:
 ``visibility(si, description, active=True) -> mi.Float``, the screen-space
 march over the camera's depth buffer (its G-buffer rendered once, through
-``plugins.integrators._screen_space.gbuffer``), to multiply with a map's.
+``plugins.integrators.screen_space.gbuffer``), to multiply with a map's.
 
 What visibility means, for every kind: the fraction of the light (its
 position; an area light's centre for the hard kinds, its extent for pcss)
@@ -115,17 +116,33 @@ import drjit as dr
 import mitsuba as mi
 import numpy as np
 
-from plugins.common import ParameterError, check_range
-from plugins.integrators._common import check_int, first_float
+from plugins.common import Option, ParameterError, check_int, check_range
+from plugins.integrators._common import first_float
 from shading import shadowmap as sm
 from shading import shadow_volume as sv
 
-KINDS = ("raytraced", "none", "shadow_map", "pcf", "pcss", "volume")
 LIGHTS = ("point", "spot", "directional", "area")
 
-DEFAULTS = {"shadow_map_res": 1024, "pcf_kernel": 3, "shadow_bias": 0.0, "slope_bias": 1.0,
-            "normal_offset": 0.0, "pcss_light_size": None, "pcss_search": 6,
-            "pcss_samples": 8, "volume_open": "raytrace", "spot_cube_angle": 60.0}
+#: The techniques' options: one row each (name, kind, default, rule, meaning),
+#: the table above, deferred's parameters of the same names.
+OPTIONS = (
+    Option("shadow_map_res", "int", 1024, "shadow map resolution (per cube face)", lo=2),
+    Option("pcf_kernel", "int", 3, "PCF footprint in texels", lo=1, odd=True),
+    Option("shadow_bias", "float", 0.0, "constant depth bias (scene units)", lo=0.0),
+    Option("slope_bias", "float", 1.0, "slope-scaled bias, in units of the derived acne "
+           "threshold", lo=0.0),
+    Option("normal_offset", "float", 0.0, "normal offset (texels)", lo=0.0),
+    Option("pcss_light_size", "optional_float", None, "the light's width W for PCSS (None: "
+           "the square root of its area)", lo=0.0, lo_open=True, allowed="None or > 0"),
+    Option("pcss_search", "int", 6, "PCSS blocker-search taps per axis", lo=1),
+    Option("pcss_samples", "int", 8, "PCSS filter taps per axis", lo=1),
+    Option("volume_open", "choice", "raytrace", "open meshes under volume: ray-traced "
+           "shadows (warned) or an error", choices=("raytrace", "error")),
+    Option("spot_cube_angle", "float", 60.0, "a spot wider than this (degrees) gets a cube "
+           "map", lo=0.0, hi=180.0, lo_open=True),
+)
+
+DEFAULTS = {o.name: o.default for o in OPTIONS}
 
 PLUGIN = "deferred"
 
@@ -164,27 +181,8 @@ def check_options(options) -> dict:
         raise ParameterError("%s: unknown shadow option%s %s; allowed: %s"
                              % (PLUGIN, "s" if len(unknown) > 1 else "",
                                 ", ".join(repr(k) for k in unknown), ", ".join(sorted(DEFAULTS))))
-    o = dict(DEFAULTS)
-    o.update(options)
-    o["shadow_map_res"] = check_int(PLUGIN, "shadow_map_res", o["shadow_map_res"], 2)
-    o["pcf_kernel"] = check_int(PLUGIN, "pcf_kernel", o["pcf_kernel"], 1)
-    if o["pcf_kernel"] % 2 == 0:
-        raise ParameterError("%s: parameter 'pcf_kernel' = %d must be odd; allowed: odd "
-                             "integer >= 1" % (PLUGIN, o["pcf_kernel"]))
-    o["pcss_search"] = check_int(PLUGIN, "pcss_search", o["pcss_search"], 1)
-    o["pcss_samples"] = check_int(PLUGIN, "pcss_samples", o["pcss_samples"], 1)
-    for name in ("shadow_bias", "slope_bias", "normal_offset"):
-        o[name] = float(o[name])
-        check_range(PLUGIN, name, o[name], 0.0, None)
-    if o["pcss_light_size"] is not None:
-        o["pcss_light_size"] = float(o["pcss_light_size"])
-        check_range(PLUGIN, "pcss_light_size", o["pcss_light_size"], 1e-12, None)
-    o["spot_cube_angle"] = float(o["spot_cube_angle"])
-    check_range(PLUGIN, "spot_cube_angle", o["spot_cube_angle"], 1e-6, 180.0)
-    if o["volume_open"] not in ("raytrace", "error"):
-        raise ParameterError("%s: parameter 'volume_open' = %r is not allowed; choose one of: "
-                             "raytrace, error" % (PLUGIN, o["volume_open"]))
-    return o
+    return {o.name: o.check(PLUGIN, options[o.name]) if o.name in options else o.default
+            for o in OPTIONS}
 
 
 # --------------------------------------------------------------------------
@@ -293,6 +291,14 @@ def _camera_normal(si):
     return dr.select(dr.dot(n, wi) < 0, -n, n)
 
 
+def occluded_toward(scene, si, p, active):
+    """The ray-traced test of one light sample: whether a surface blocks
+    the segment from ``si`` to the point ``p`` (a punctual light's position,
+    a point an area light sampled).  The ``raytraced`` technique of every
+    deferred light loop."""
+    return scene.ray_test(si.spawn_ray_to(p), active)
+
+
 def occluded_raytraced(scene, geom, si, active, table=None):
     """Shadow rays toward the light (an area light: its centre), passing
     through the shapes ``table`` marks."""
@@ -317,11 +323,20 @@ def occluded_raytraced(scene, geom, si, active, table=None):
 # --------------------------------------------------------------------------
 
 class _Technique:
+    """A shadow technique for one light: ``visibility(si, active)`` in [0, 1].
+    Techniques that build something (a map, a volume) set ``cached``: their
+    objects are kept (build_shadow) under the options ``build_options``
+    names, the ones the build depends on."""
     precompute_s = 0.0
     build_s = 0.0
+    cached = False
 
-    def __init__(self, scene, geom, options):
-        self.scene, self.geom, self.o = scene, geom, options
+    def __init__(self, scene, geom, options, kind=None):
+        self.scene, self.geom, self.o, self.kind = scene, geom, options, kind
+
+    @staticmethod
+    def build_options(o, kind) -> tuple:
+        return ()
 
     def _frame(self, si, active):
         """(valid lanes, unit direction to the light, facing cosine) per lane."""
@@ -346,8 +361,8 @@ class RayTracedShadow(_Technique):
     """``raytraced``: one shadow ray per lane (Mitsuba's ray_test), the
     reference every other kind is measured against."""
 
-    def __init__(self, scene, geom, options):
-        super().__init__(scene, geom, options)
+    def __init__(self, scene, geom, options, kind=None):
+        super().__init__(scene, geom, options, kind)
         own = geom.get("shape_object")
         self.table = _skip_table(scene, [own]) if own is not None else None
 
@@ -361,9 +376,15 @@ class RayTracedShadow(_Technique):
 
 class ShadowMap(_Technique):
     """``shadow_map`` | ``pcf`` | ``pcss``: a depth map from the light."""
+    cached = True
+
+    @staticmethod
+    def build_options(o, kind) -> tuple:
+        return (o["shadow_map_res"], o["spot_cube_angle"],
+                o["pcss_light_size"] if kind == "pcss" else None, None)
 
     def __init__(self, scene, geom, options, method):
-        super().__init__(scene, geom, options)
+        super().__init__(scene, geom, options, method)
         self.method = method
         res = options["shadow_map_res"]
         kind = geom["kind"]
@@ -464,9 +485,14 @@ class VolumeShadow(_Technique):
     """``volume``: exact hard shadows of closed meshes by depth-fail counting
     of the camera ray's crossings of their shadow volumes (Everitt &
     Kilgard 2002); other shapes by shadow rays (``volume_open``)."""
+    cached = True
 
-    def __init__(self, scene, geom, options):
-        super().__init__(scene, geom, options)
+    @staticmethod
+    def build_options(o, kind) -> tuple:
+        return (None, o["spot_cube_angle"], None, o["volume_open"])
+
+    def __init__(self, scene, geom, options, kind="volume"):
+        super().__init__(scene, geom, options, kind)
         own = geom.get("shape_object")
         own_id = _shape_id(own) if own is not None else None
         directional = geom["kind"] == "directional"
@@ -570,6 +596,13 @@ _CACHE = {}
 CACHE_MAX = 16
 
 
+#: The shadow techniques: adding one is a _Technique subclass and a line here
+#: (deferred's ``shadows`` choices come from this table, in this order).
+TECHNIQUES = {"raytraced": RayTracedShadow, "none": NoShadow, "shadow_map": ShadowMap,
+              "pcf": ShadowMap, "pcss": ShadowMap, "volume": VolumeShadow}
+KINDS = tuple(TECHNIQUES)
+
+
 def _geometry_digest(scene) -> str:
     """Hash of every shape's vertex positions (meshes) or parameters."""
     h = hashlib.sha1()
@@ -615,20 +648,18 @@ def build_shadow(kind, scene, description, cache=None, **options):
     particle tracer on a new scene dispatched to an old scene's emitter)."""
     if cache is None:
         cache = _CACHE
-    if kind not in KINDS:
+    if kind not in TECHNIQUES:
         raise ParameterError("%s: parameter 'shadows' = %r is not allowed; choose one of: %s"
                              % (PLUGIN, kind, ", ".join(KINDS)))
     o = check_options(options)
     geom = light_geometry(description)
-    if kind in ("raytraced", "none"):
-        obj = (RayTracedShadow if kind == "raytraced" else NoShadow)(scene, geom, o)
-        return obj
-    # the build depends on the geometry and the light only; the lookup
-    # options are cheap and live on the object
-    key = (kind, id(scene), _light_key(geom), _geometry_digest(scene),
-           o["shadow_map_res"] if kind != "volume" else None, o["spot_cube_angle"],
-           o["pcss_light_size"] if kind == "pcss" else None,
-           o["volume_open"] if kind == "volume" else None)
+    cls = TECHNIQUES[kind]
+    if not cls.cached:
+        return cls(scene, geom, o, kind)
+    # the build depends on the geometry, the light and the technique's build
+    # options only; the lookup options are cheap and live on the object
+    key = (kind, id(scene), _light_key(geom), _geometry_digest(scene)) \
+        + cls.build_options(o, kind)
     cached = cache.get(key)
     if cached is not None:
         obj = cached
@@ -636,10 +667,7 @@ def build_shadow(kind, scene, description, cache=None, **options):
         obj.precompute_s = 0.0
         return obj
     t0 = time.perf_counter()
-    if kind == "volume":
-        obj = VolumeShadow(scene, geom, o)
-    else:
-        obj = ShadowMap(scene, geom, o, kind)
+    obj = cls(scene, geom, o, kind)
     dr.sync_thread()
     obj.build_s = obj.precompute_s = time.perf_counter() - t0
     if len(cache) >= CACHE_MAX:
@@ -663,7 +691,7 @@ class ContactShadows:
     per pixel centre), then ``visibility(si, description, active)``."""
 
     def __init__(self, scene, sensor=0, contact_length=0.1, contact_steps=16, thickness=0.05):
-        from plugins.integrators import _screen_space as ss
+        from plugins.integrators import screen_space as ss
         from shading.ao import gbuffer_to_view
         check_range(PLUGIN, "contact_length", contact_length, 1e-12, None)
         check_range(PLUGIN, "thickness", thickness, 1e-12, None)

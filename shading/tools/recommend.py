@@ -122,9 +122,8 @@ REF_SEED = 20_000
 #: the following seeds).
 CANDIDATE_SEED = 1
 
-#: Default tolerances (as the bench's: FLIP 0.05 about where a difference
-#: stops being visible side by side; relMSE 1e-2 is 10 % RMS).
-DEFAULT_TOL = {"flip": 0.05, "relmse": 1e-2}
+#: Default tolerances: the bench's (shading.tools.bench.metrics).
+DEFAULT_TOL = metrics.DEFAULT_TOL
 
 #: A pbr metal (metallic > 0) rougher than this gets its multiscatter
 #: measured: the bench's rough-metal group (REPORT.md) shows single
@@ -483,9 +482,9 @@ def describe_scene(scene, declared_depth: Optional[int] = None) -> dict:
         else:
             punctual += 1
     meshes = sum(1 for s in scene.shapes() if s.is_mesh() and not s.is_emitter())
-    from plugins.integrators.deferred import MODEL_SUBSURFACE, material_model
+    from plugins.bsdfs import describe as describe_material
     subsurface = sum(1 for s in scene.shapes()
-                     if s.bsdf() is not None and material_model(s.bsdf()) == MODEL_SUBSURFACE)
+                     if describe_material(s.bsdf())["model"] == "subsurface")
     integ = scene.integrator()
     depth = getattr(integ, "max_depth", None)
     if not (isinstance(depth, int) and depth > 0):
@@ -498,15 +497,8 @@ def describe_scene(scene, declared_depth: Optional[int] = None) -> dict:
 # Pareto fronts per part
 # ---------------------------------------------------------------------------
 
-def pareto_front(points: Sequence[Tuple[float, float, object]]) -> list:
-    """The points ``(time, error, item)`` no other point beats on both
-    (faster and at least as accurate), fastest first."""
-    out, best = [], math.inf
-    for t, e, item in sorted(points, key=lambda p: (p[0], p[1])):
-        if e < best:
-            out.append((t, e, item))
-            best = e
-    return out
+#: The Pareto front (the bench's: shading.tools.bench.metrics).
+pareto_front = metrics.pareto_front
 
 
 def _option(part: str, method: str, budget) -> dict:
@@ -999,7 +991,7 @@ def material_masks(scene, subsamples: int = MASK_SUBSAMPLES):
     out of the materials."""
     import drjit as dr
     import mitsuba as mi
-    from plugins.integrators.deferred import material_model
+    from plugins.bsdfs import describe as describe_material
     sensor = scene.sensors()[0]
     w, h = (int(v) for v in sensor.film().crop_size())
     n = int(subsamples)
@@ -1030,7 +1022,7 @@ def material_masks(scene, subsamples: int = MASK_SUBSAMPLES):
         weight = sum(weights[j] for j in g["index"])
         if weight.sum() < MASK_MIN_PIXELS:
             continue
-        model = material_model(b)[0]
+        model = describe_material(b)["model"]
         if model == "other":
             model = b.class_name() if hasattr(b, "class_name") else type(b).__name__
         label = b.id() if _user_id(b.id()) else "+".join(g["shapes"])
@@ -1158,7 +1150,9 @@ def _structural(bsdf):
     (multiscatter) and subsurface's method (None elsewhere)."""
     if bsdf is None:
         return None
-    return (repr(getattr(bsdf, "m_config", None)), getattr(bsdf, "m_method", None))
+    from plugins.bsdfs import describe as describe_material
+    d = describe_material(bsdf)
+    return (repr(d.get("config")), d.get("method"))
 
 
 def material_notes(S: Search, chosen: dict, fronts: Dict[str, dict]) -> Tuple[List[dict], dict]:

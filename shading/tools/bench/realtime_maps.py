@@ -11,7 +11,7 @@ the same points.
 
 Maps:
 
-a. Shadows (plugins.integrators._shadows.build_shadow), error = fraction
+a. Shadows (plugins.integrators.shadows.build_shadow), error = fraction
    of the camera's pixels whose visibility differs from the ray-traced one
    (``raytraced``: Mitsuba's shadow ray from the same hit) by more than 1/2.
 
@@ -42,7 +42,7 @@ a. Shadows (plugins.integrators._shadows.build_shadow), error = fraction
      the pixel); what happens with ``volume_open`` = raytrace (the
      warning) and = error (the message).
 
-b. Ambient occlusion (plugins.integrators._screen_space.ao_image: ``ssao``
+b. Ambient occlusion (plugins.integrators.screen_space.ao_image: ``ssao``
    and ``gtao`` from one G-buffer, blur 2) against the ray-traced AO within
    the same distance (the ``ambient_occlusion`` integrator, max_distance =
    radius, AO_SPP cosine rays per pixel centre), over radius x thickness
@@ -104,7 +104,7 @@ cold kernels; 'quick' 64 s wall, 26 s of CPU).
   float64 intersection of the ray with every volume triangle finds four
   crossings summing to 0: in at t = 0.59769, out at 0.59788 (a sliver of
   the ball's volume 1.8e-4 thick, near a triangle's edge), in at 2.33, out
-  at 3.60; _shadows' crossing loop, whose next origin is spawn_ray's
+  at 3.60; shadows' crossing loop, whose next origin is spawn_ray's
   normal-offset point, steps over the exit 1.8e-4 behind the entry: a
   defect of that loop, not of the method).
   The open box: ``volume_open`` = raytrace warns "'box' cannot
@@ -243,14 +243,14 @@ def _top_camera(res, half):
 def _camera_hits(scene):
     """Surface interactions of the pixel-centre camera rays (row-major)."""
     mi = _mi()
-    from plugins.integrators._screen_space import pixel_centre_rays
+    from plugins.integrators.screen_space import pixel_centre_rays
     ray, _, _ = pixel_centre_rays(scene.sensors()[0])
     return scene.ray_intersect(ray, ray_flags=mi.RayFlags.All, coherent=True)
 
 
 def _visibility(kind, scene, si, **options):
     from plugins.emitters import describe
-    from plugins.integrators import _shadows as S
+    from plugins.integrators import shadows as S
     obj = S.build_shadow(kind, scene, describe(scene.emitters()[0]), **options)
     return np.asarray(obj.visibility(si), dtype=np.float64), obj
 
@@ -294,7 +294,7 @@ def _open_lit(scene, si, proj):
     outline (which no bias removes)."""
     mi = _mi()
     from plugins.emitters import describe
-    from plugins.integrators import _shadows as S
+    from plugins.integrators import shadows as S
     rt = S.build_shadow("raytraced", scene, describe(scene.emitters()[0]))
     ax, ay = (np.asarray(a, dtype=np.float64) for a in proj.axes(0))
     d = np.asarray(proj.d, dtype=np.float64)
@@ -483,7 +483,7 @@ def shadow_volume_map(mode: str = "quick") -> dict:
     import drjit as dr
     mi = _mi()
     from plugins.common import ParameterError
-    from plugins.integrators import _shadows as S
+    from plugins.integrators import shadows as S
     w, h = SV_IMAGE[mode]
     scenes_, lights = ("closed", "open"), ("point", "directional")
     mismatch = np.zeros((len(scenes_), len(lights)))
@@ -500,7 +500,7 @@ def shadow_volume_map(mode: str = "quick") -> dict:
                 warnings.simplefilter("always")
                 v, obj = _visibility("volume", scene, si)
             msgs = [str(c.message) for c in caught if issubclass(c.category, S.OpenMeshWarning)]
-            # volume_open is not part of _shadows' cache key: a cached
+            # volume_open is not part of shadows' cache key: a cached
             # raytrace-mode object would answer the error-mode call
             S.clear_cache()
             try:
@@ -562,7 +562,7 @@ def ao_map(mode: str = "quick", which: str = "halo", method: str = "gtao", radii
     ray-traced truth per (scene, image, radius, spp) is kept, so that the
     methods of one scene render it once."""
     mi = _mi()
-    from plugins.integrators._screen_space import ao_image, gbuffer
+    from plugins.integrators.screen_space import ao_image, gbuffer
     radii = tuple(radii or AO_RADII[mode])
     thickness = tuple(thickness or AO_THICKNESS[mode])
     spp = int(spp or AO_SPP[mode])

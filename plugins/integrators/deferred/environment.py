@@ -1,0 +1,282 @@
+"""Image-based lighting in ``deferred`` (``ibl_diffuse``, ``ibl_specular``):
+each method one object of :data:`DIFFUSE` or :data:`SPECULAR`.
+
+A deterministic method precomputes from the environment's radiance once
+per environment and settings (cached by the integrator, timed apart) and
+gives each shading point its irradiance E(n) (diffuse: SH, Ramamoorthi &
+Hanrahan 2001; an irradiance cube map) or its prefiltered radiance
+P(r, roughness) (specular: Karis 2013's split sum with filtered importance
+sampling); the material adapters (plugins.integrators.deferred.materials)
+turn them into light.  ``mc`` is path_ref's estimator for the environment
+(emitter and BSDF sampling, power heuristic, shadow rays) on the BSDF's
+diffuse or glossy lobes, the whole BSDF when both parts are ``mc``, and
+lights every BSDF no adapter models.  Adding a method is one class here and
+one registry line.
+"""
+from __future__ import annotations
+
+import hashlib
+
+import drjit as dr
+import mitsuba as mi
+import numpy as np
+
+from shading.estimators import finite, mis_weight_power, relative_grad
+from plugins.integrators.deferred.gbuffer import block_mean
+from plugins.integrators.deferred.subsurface import standin_eval_pdf, standin_sample
+from shading import cubemap as _cubemap
+from shading import sh as _sh
+from shading.warp import LATTICE_G1, LATTICE_G2, LATTICE_G3, lattice
+
+
+class Off:
+    """``none``: the part is switched off (for every material)."""
+    monte_carlo = False
+    deterministic = False
+
+    def key(self, s):
+        return None
+
+
+class MonteCarlo(Off):
+    """``mc``: env_samples per hit, emitter and BSDF sampling with the power
+    heuristic and shadow rays (:func:`env_mc`)."""
+    monte_carlo = True
+
+
+class ShIrradiance(Off):
+    """``sh``: the SH projection of the radiance to ``sh_order``, convolved
+    with the clamped cosine (shading.sh.sh_irradiance_coeffs)."""
+    deterministic = True
+
+    def key(self, s):
+        return ("sh", s.sh_order)
+
+    def precompute(self, radiance, s):
+        return _sh.sh_irradiance_coeffs(_sh.sh_project(radiance, s.sh_order, like=mi.Float))
+
+    def irradiance(self, data, n_w):
+        return mi.Spectrum(_sh.sh_eval(data, mi.Array3f(n_w), clamp=True))
+
+
+class IrradianceMap(Off):
+    """``irradiance_map``: a cube map of E(n), ``irradiance_res`` texels per
+    face side (shading.cubemap.irradiance_map)."""
+    deterministic = True
+
+    def key(self, s):
+        return ("irradiance_map", s.irradiance_res)
+
+    def precompute(self, radiance, s):
+        return _cubemap.irradiance_map(radiance, res=s.irradiance_res, like=mi.Float)
+
+    def irradiance(self, data, n_w):
+        return mi.Spectrum(data.lookup(mi.Array3f(n_w)))
+
+
+class SplitSum(Off):
+    """``split_sum``: the prefiltered map (shading.cubemap.prefilter_map,
+    ``prefilter_res``, ``prefilter_samples``)."""
+    deterministic = True
+
+    def key(self, s):
+        return ("split_sum", s.prefilter_res, s.prefilter_samples)
+
+    def precompute(self, radiance, s):
+        return _cubemap.prefilter_map(radiance, res=s.prefilter_res,
+                                      samples=s.prefilter_samples, like=mi.Float)
+
+
+#: The ``ibl_diffuse`` and ``ibl_specular`` methods (the settings' choices
+#: come from here, in this order).
+DIFFUSE = {"sh": ShIrradiance(), "irradiance_map": IrradianceMap(), "mc": MonteCarlo(),
+           "none": Off()}
+SPECULAR = {"split_sum": SplitSum(), "mc": MonteCarlo(), "none": Off()}
+
+
+# ---------------------------------------------------------------------------
+# Precomputation
+# ---------------------------------------------------------------------------
+
+def settings_key(s) -> tuple:
+    """What the precomputed data depend on besides the environment: the
+    keys of the deterministic methods chosen."""
+    keys = [DIFFUSE[s.ibl_diffuse].key(s), SPECULAR[s.ibl_specular].key(s)]
+    return tuple(k for k in keys if k is not None)
+
+
+def digest(obj) -> str:
+    """Hash of every numeric parameter value of a Mitsuba object (its
+    traverse()), the cache key of the precomputed environment."""
+    h = hashlib.sha1()
+    params = mi.traverse(obj)
+    for key in sorted(params.keys()):
+        v = params[key]
+        try:
+            if isinstance(v, (mi.ScalarTransform4f, mi.Transform4f)):
+                a = np.asarray(v.matrix, dtype=np.float64)
+            elif hasattr(mi, "ScalarAffineTransform4f") and isinstance(
+                    v, (mi.ScalarAffineTransform4f, mi.AffineTransform4f)):
+                a = np.asarray(v.matrix, dtype=np.float64)
+            else:
+                a = np.asarray(v, dtype=np.float64)
+        except Exception:
+            a = np.frombuffer(str(v).encode(), dtype=np.uint8)
+        h.update(key.encode())
+        h.update(np.ascontiguousarray(a).tobytes())
+    return h.hexdigest()
+
+
+def environment_radiance(env):
+    """The ``radiance`` callable of shading.sh / shading.cubemap for an
+    environment emitter: unit world directions omega (from the surface
+    toward the environment) -> RGB radiance arriving from omega, through
+    the emitter's own ``eval`` (a surface interaction whose wi = -omega,
+    what path_ref's miss hands it), detached."""
+    def radiance(omega):
+        with dr.suspend_grad():
+            omega = mi.Vector3f(omega)
+            si = dr.zeros(mi.SurfaceInteraction3f, dr.width(omega))
+            si.wi = -omega
+            value = mi.Array3f(env.eval(si))
+            dr.eval(value)
+            return value
+    return radiance
+
+
+def precompute(s, env) -> dict:
+    """The deterministic methods' data of environment ``env``:
+    {'diffuse': ..., 'specular': ...} (only those chosen)."""
+    radiance = environment_radiance(env)
+    cache = {}
+    with dr.suspend_grad():
+        # like=mi.Float: the maps live on the variant's backend (the math's
+        # default, drjit.auto, would pick CUDA on a GPU machine even under
+        # llvm_ad_rgb)
+        for part, method in (("diffuse", DIFFUSE[s.ibl_diffuse]),
+                             ("specular", SPECULAR[s.ibl_specular])):
+            if method.deterministic:
+                cache[part] = method.precompute(radiance, s)
+        dr.eval()
+        dr.sync_thread()
+    return cache
+
+
+# ---------------------------------------------------------------------------
+# The part
+# ---------------------------------------------------------------------------
+
+def shade(g, si, env, occ=1.0):
+    """The environment's light at the shading point ``si``: Monte Carlo for
+    the ``mc`` parts and the BSDFs no adapter models, the deterministic
+    methods through each material's adapter, times the ambient occlusion
+    ``occ`` (the approximations have no visibility of their own)."""
+    s = g.settings
+    diffuse, specular = DIFFUSE[s.ibl_diffuse], SPECULAR[s.ibl_specular]
+    valid, mats = g.valid, g.materials
+    out = dr.zeros(mi.Spectrum, dr.width(valid))
+    from plugins.integrators.deferred.materials import MODEL_OTHER
+    other = mats.has(MODEL_OTHER)
+    is_other = mats.where(lambda k: k == MODEL_OTHER)
+
+    # -------- Monte Carlo parts: one pass for the approximated materials
+    # with their mc lobes, one for other BSDFs (whole BSDF).
+    passes = []
+    mc_diff, mc_spec = diffuse.monte_carlo, specular.monte_carlo
+    if mc_diff or mc_spec:
+        if mc_diff and mc_spec:
+            passes.append((None, valid))                   # whole BSDF, every lane
+        else:
+            lobes = mi.BSDFFlags.DiffuseReflection if mc_diff else (
+                mi.BSDFFlags.GlossyReflection | mi.BSDFFlags.DeltaReflection)
+            passes.append((lobes, valid & ~is_other))
+            if other:
+                passes.append((None, valid & is_other))
+    elif other:
+        passes.append((None, valid & is_other))
+    for lobes, mask in passes:
+        out += env_mc(g, si, mask, lobes, env)
+
+    approximated = any(k != MODEL_OTHER for k in mats.models)
+    if not approximated or not (diffuse.deterministic or specular.deterministic):
+        return out
+
+    # ---------------- Deterministic approximations (per material model)
+    n_w = si.sh_frame.n
+    mu = mi.Frame3f.cos_theta(si.wi)
+    v_w = si.to_world(si.wi)
+    r_w = dr.normalize(2.0 * mu * n_w - v_w)           # mirror direction of v about n
+    front = valid & (mu > 0)
+    E = diffuse.irradiance(g.env_cache["diffuse"], n_w) if diffuse.deterministic else None
+    pref = g.env_cache.get("specular") if specular.deterministic else None
+
+    for key, i, ad in mats.adapters():
+        if not ad.approximated:
+            continue
+        m = front & (mats.mid == i)
+        diff, spec = ad.environment(g, si, m, mu, E, pref, r_w)
+        total = dr.zeros(mi.Spectrum, dr.width(valid))
+        if diff is not None:
+            total += diff
+        if spec is not None:
+            total += spec
+        out += dr.select(m, finite(total * occ), 0.0)
+    return out
+
+
+def env_mc(g, si, mask, lobes, env):
+    """Direct lighting by the environment, env_samples per hit: emitter
+    sampling and BSDF sampling with the power heuristic, shadow rays
+    (path_ref's estimator at max_depth 2, for the environment alone), the
+    BSDF restricted to ``lobes`` (None: all)."""
+    scene, sampler = g.scene, g.sampler
+    n = g.settings.env_samples
+    ctx = mi.BSDFContext()
+    if lobes is not None:
+        ctx.type_mask = int(lobes)
+    si, act, src, j = g.replicated(si, mask, n)
+    bsdf = si.bsdf()
+    # in bounds: src < w, the sampler's wavefront width
+    shift_em = dr.gather(mi.Point2f, sampler.next_2d(), src)
+    shift_b2 = dr.gather(mi.Point2f, sampler.next_2d(), src)    # in bounds: as above
+    shift_b1 = dr.gather(mi.Float, sampler.next_1d(), src)      # in bounds: as above
+    u_em = mi.Point2f(*lattice((shift_em.x, shift_em.y), j, (1.0 / n, LATTICE_G2)))
+    u_b2 = mi.Point2f(*lattice((shift_b2.x, shift_b2.y), j, (1.0 / n, LATTICE_G3)))
+    u_b1 = lattice((shift_b1,), j, (LATTICE_G1,))[0]
+
+    # ---------------------------- Emitter sampling --------------------------
+    ds, w_em = env.sample_direction(si, u_em, act)
+    act_em = act & (ds.pdf != 0)
+    if g.ad:
+        val = env.eval_direction(si, ds, act_em)
+        inv_pdf = dr.select(ds.pdf != 0, dr.rcp(dr.select(ds.pdf != 0,
+                                                           dr.detach(ds.pdf), 1.0)), 0.0)
+        w_em = dr.replace_grad(w_em, val * inv_pdf)
+    wo = si.to_local(ds.d)
+    f_em, pdf_b = standin_eval_pdf(g, ctx, si, bsdf, wo, act_em)
+    c_em = finite(f_em * w_em * mis_weight_power(ds.pdf, pdf_b))
+    test = act_em & (dr.max(dr.detach(c_em)) > 0)
+    c_em = dr.select(test & ~scene.ray_test(si.spawn_ray(ds.d), test), c_em, 0.0)
+
+    # ----------------------------- BSDF sampling ----------------------------
+    bs, w_b = standin_sample(g, ctx, si, bsdf, u_b1, u_b2, act)
+    act_b = act & (bs.pdf > 0) & (dr.max(dr.detach(w_b)) > 0)
+    if g.ad:
+        from plugins.integrators.deferred.materials import MODEL_SUBSURFACE
+        f_b = standin_eval_pdf(g, ctx, si, bsdf, bs.wo, act_b)[0] \
+            if g.materials.has(MODEL_SUBSURFACE) else bsdf.eval(ctx, si, bs.wo, act_b)
+        w_b = dr.detach(w_b) * relative_grad(f_b)
+    ray_b = si.spawn_ray(si.to_world(bs.wo))
+    act_b &= ~scene.ray_test(ray_b, act_b)
+    si_env = dr.zeros(mi.SurfaceInteraction3f, dr.width(act_b))
+    si_env.wi = -ray_b.d
+    Le = env.eval(si_env, act_b)
+    ds_b = dr.zeros(mi.DirectionSample3f, dr.width(act_b))
+    ds_b.d = ray_b.d
+    pdf_em = env.pdf_direction(si, ds_b, act_b)
+    delta = mi.has_flag(bs.sampled_type, mi.BSDFFlags.Delta)
+    mis_b = dr.select(delta, 1.0, mis_weight_power(bs.pdf, pdf_em))
+    c_b = dr.select(act_b, finite(w_b * Le * mis_b), 0.0)
+
+    total = c_em + c_b
+    return block_mean(mi.Spectrum, total, n)

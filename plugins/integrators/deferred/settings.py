@@ -1,0 +1,176 @@
+"""``deferred``'s parameters: one table, one frozen settings object.
+
+Every option of the integrator is one row of :data:`OPTIONS` (name, kind,
+default, what is allowed, one line of meaning).  From it come the checks
+(:meth:`DeferredSettings.from_props`: one-line errors naming the parameter,
+the value and what is allowed), ``to_string``, the parameter table of the
+plugin's docstring and the README's option table (:func:`markdown_table`;
+:data:`REGENERATE` rewrites it, tests/test_deferred_settings.py checks
+that it is current).  The shadow
+techniques' options are the rows of ``plugins.integrators.shadows.OPTIONS``,
+so each of them can be set from a scene.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+from plugins.common import Option, options_table, read_options
+from plugins.integrators import shadows as _shadows
+from plugins.integrators.deferred import area as _area
+from plugins.integrators.deferred import environment as _environment
+from plugins.integrators.deferred import frequency as _frequency
+from plugins.integrators.deferred import occlusion as _occlusion
+from plugins.integrators.deferred import subsurface as _subsurface
+from shading import sss_screen
+
+PLUGIN = "deferred"
+
+# The choices of every part come from its module's registry: adding a
+# method is a class there and a line in that registry.
+SHADOWS = _shadows.KINDS
+IBL_DIFFUSE = tuple(_environment.DIFFUSE)
+IBL_SPECULAR = tuple(_environment.SPECULAR)
+AREA = tuple(_area.METHODS)
+SHADING = tuple(_frequency.METHODS)
+AO = tuple(_occlusion.METHODS)
+SSS = tuple(_subsurface.METHODS)
+
+LTC_SIZE_MIN, LTC_SIZE_DEFAULT = _area.LTC_SIZE_MIN, _area.LTC_SIZE_DEFAULT
+
+#: Highest SH band accepted: 81 coefficients; beyond, the clamped cosine's
+#: coefficients are ~1e-3 of A_0 and the kernel only grows.
+SH_ORDER_MAX = 8
+
+#: Least prefiltered face resolution (shading.cubemap.LEVEL_RES_MIN).
+PREFILTER_RES_MIN = 8
+
+#: Radius of ssao / gtao when ``ao_radius`` is -1 (unlimited makes no sense
+#: on screen).
+SCREEN_AO_RADIUS = 1.0
+
+OPTIONS = (
+    Option("shading", "choice", "phong", "shading frequency: per pixel, at the triangle's "
+           "vertices (interpolated) or once per triangle", choices=SHADING),
+    Option("shadows", "choice", "raytraced", "visibility of punctual and area lights "
+           "(ray-traced; shadow maps with nearest, PCF or PCSS lookups; shadow volumes of "
+           "closed meshes)", choices=SHADOWS),
+    *_shadows.OPTIONS,
+    Option("contact_shadows", "bool", False, "multiply screen-space contact shadows in"),
+    Option("contact_length", "float", 0.1, "contact march length (scene units)", lo=0.0,
+           lo_open=True),
+    Option("contact_steps", "int", 16, "contact march steps", lo=1),
+    Option("contact_thickness", "float", 0.05, "contact depth-buffer thickness", lo=0.0,
+           lo_open=True),
+    Option("area", "choice", "ltc", "area lights: linearly transformed cosines with our "
+           "fitted table, representative points, or Monte Carlo", choices=AREA),
+    Option("ltc_size", "int", LTC_SIZE_DEFAULT, "LTC table nodes per axis (the committed "
+           "64^2 table resampled)", lo=LTC_SIZE_MIN, hi=LTC_SIZE_DEFAULT),
+    Option("area_samples", "int", 16, "samples per hit per area light (mc, Phong specular, "
+           "shadow fractions)", lo=1),
+    Option("ao", "choice", "none", "ambient occlusion of the approximated environment and "
+           "the ambient term (never of lights)", choices=AO),
+    Option("ao_radius", "float", -1.0, "occluder distance (raytraced) / radius (ssao, gtao; "
+           "-1 means 1 there)", lo=0.0, lo_open=True, special=(-1.0,),
+           allowed="-1 (unlimited) or > 0"),
+    Option("ao_samples", "int", 16, "rays per hit (raytraced), samples (ssao)", lo=1),
+    Option("ao_slices", "int", 4, "gtao slices per pixel", lo=1),
+    Option("ao_steps", "int", 8, "gtao horizon steps per slice side", lo=1),
+    Option("ao_thickness", "float", -1.0, "ssao / gtao thickness heuristic", lo=0.0,
+           lo_open=True, special=(-1.0,), allowed="-1 (unlimited) or > 0"),
+    Option("ibl_diffuse", "choice", "sh", "diffuse lighting by the environment",
+           choices=IBL_DIFFUSE),
+    Option("ibl_specular", "choice", "split_sum", "specular lighting by the environment",
+           choices=IBL_SPECULAR),
+    Option("env_samples", "int", 64, "samples per hit of the mc methods", lo=1),
+    Option("ambient", "rgb", (0.0, 0.0, 0.0), "constant radiance times the diffuse albedo "
+           "(the seed's \"Total Phong\" ambient term)"),
+    Option("sh_order", "int", 2, "highest SH band (2: the 9 coefficients of Ramamoorthi & "
+           "Hanrahan 2001)", lo=0, hi=SH_ORDER_MAX),
+    Option("irradiance_res", "int", 32, "irradiance cube map face resolution", lo=2),
+    Option("prefilter_res", "int", 128, "prefiltered map face resolution (level 0)",
+           lo=PREFILTER_RES_MIN),
+    Option("prefilter_samples", "int", 64, "GGX samples per prefiltered texel", lo=1),
+    Option("hide_emitters", "bool", False, "camera rays see neither the environment nor "
+           "area lights (they pass through)"),
+    Option("sss", "choice", "none", "subsurface materials", choices=SSS),
+    Option("sss_taps", "int", sss_screen.N_TAPS_AUTO, "screen_space: taps of the separable "
+           "kernel per pass; 0: chosen per image from the kernel's width in pixels",
+           lo=1, hi=sss_screen.N_TAPS_MAX, odd=True, special=(sss_screen.N_TAPS_AUTO,),
+           allowed="odd integer in [1, %d], or 0 (auto: from the kernel's width in pixels)"
+           % sss_screen.N_TAPS_MAX),
+    Option("sss_lut_size", "int", sss_screen.LUT_SIZE_MAX, "preintegrated: table nodes N "
+           "along curvature, 2 N + 1 along N.L (resampled)", lo=sss_screen.LUT_SIZE_MIN,
+           hi=sss_screen.LUT_SIZE_MAX),
+)
+
+#: The names of the shadow techniques' options (handed to _shadows.build_shadow).
+SHADOW_OPTION_NAMES = tuple(o.name for o in _shadows.OPTIONS)
+
+
+def _make_class():
+    fields = [(o.name, object, dataclasses.field(default=o.default)) for o in OPTIONS]
+    return dataclasses.make_dataclass("DeferredSettings", fields, frozen=True,
+                                      namespace={"__module__": __name__})
+
+
+class DeferredSettings(_make_class()):
+    """Every option of ``deferred``, checked, as one frozen value (equal
+    settings compare and hash equal)."""
+
+    @classmethod
+    def from_props(cls, props) -> "DeferredSettings":
+        """The settings of a Mitsuba Properties (unknown names and bad values
+        are one-line ParameterErrors)."""
+        values = read_options(PLUGIN, props, OPTIONS)
+        if values["ao"] in ("ssao", "gtao") and values["ao_radius"] == -1.0:
+            values["ao_radius"] = SCREEN_AO_RADIUS   # the screen-space methods need a radius
+        return cls(**values)
+
+    @property
+    def shadow_options(self) -> dict:
+        """The shadow techniques' options (plugins.integrators.shadows)."""
+        return {name: getattr(self, name) for name in SHADOW_OPTION_NAMES}
+
+    def to_string(self) -> str:
+        return "DeferredIntegrator[%s]" % ", ".join(
+            "%s=%s" % (o.name, list(getattr(self, o.name)) if o.kind == "rgb"
+                       else getattr(self, o.name)) for o in OPTIONS)
+
+
+def docstring_table() -> str:
+    """The parameter table of the plugin's docstring (reStructuredText)."""
+    return options_table(OPTIONS)
+
+
+def markdown_table() -> str:
+    """The README's option table of ``deferred`` (Markdown)."""
+    from plugins.common import _default_text
+    lines = ["| name | default | allowed | meaning |", "|---|---|---|---|"]
+    for o in OPTIONS:
+        lines.append("| `%s` | %s | %s | %s |" % (o.name, _default_text(o), o.rule(), o.doc))
+    return "\n".join(lines)
+
+
+#: The markers around the generated table in the README.
+README_BEGIN = "<!-- deferred options: generated by plugins/integrators/deferred/settings.py -->"
+README_END = "<!-- end of deferred options -->"
+
+
+#: The command that rewrites the README's table.
+REGENERATE = ('.venv/bin/python -c "import shading; shading.set_variant(); from '
+              'plugins.integrators.deferred.settings import update_readme; '
+              'update_readme(\'README.md\')"')
+
+
+def update_readme(path: str) -> bool:
+    """Rewrite the table between the README's markers; True if it changed."""
+    text = open(path, encoding="utf-8").read()
+    head, sep, rest = text.partition(README_BEGIN)
+    _, sep2, tail = rest.partition(README_END)
+    if not sep or not sep2:
+        raise ValueError("%s has no %r ... %r block" % (path, README_BEGIN, README_END))
+    new = head + README_BEGIN + "\n" + markdown_table() + "\n" + README_END + tail
+    if new != text:
+        open(path, "w", encoding="utf-8").write(new)
+    return new != text
+

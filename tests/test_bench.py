@@ -348,3 +348,16 @@ def test_tiny_bench_has_the_whole_frame_family_and_the_cheapest_table(tiny_run):
     assert "| whole frame | area_rectangle |" in report_text
     assert "### Whole frame, against the full reference" in report_text
     assert "family_whole_frame.png" in os.listdir(tiny_run / "figures")
+
+
+def test_cheapest_takes_the_fastest_budget_within_tolerance():
+    """Two budgets of one method meet the tolerance: the cheaper is the
+    answer (a selection the measured data never exercised)."""
+    rows = [{"scene": "s", "method": "m", "budget": 4, "knob": "spp", "time_s": 0.2,
+             "flip": 0.04},
+            {"scene": "s", "method": "m", "budget": 16, "knob": "spp", "time_s": 0.8,
+             "flip": 0.01},
+            {"scene": "s", "method": "m", "budget": 1, "knob": "spp", "time_s": 0.05,
+             "flip": 0.2}]
+    out = recommend.cheapest(rows, "s", tol=0.05)
+    assert [(r["method"], r["budget"]) for r in out["reached"]] == [("m", 4)]

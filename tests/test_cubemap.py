@@ -20,7 +20,11 @@ from scipy.special import eval_legendre
 import drjit.llvm.ad as L
 from shading import cubemap as cm
 
-RNG = np.random.default_rng(11)
+def rng(seed):
+    """Each test's own generator (a module-level one made results depend on
+    which tests ran before: test_irradiance_map_analytic[linear] failed
+    alone)."""
+    return np.random.default_rng(seed)
 
 
 def arr(x):
@@ -31,8 +35,8 @@ def arr(x):
     return L.Array3f(*(L.Float(c) for c in x))
 
 
-def random_dirs(n=4000):
-    v = RNG.normal(size=(3, n))
+def random_dirs(n=4000, seed=11):
+    v = rng(seed).normal(size=(3, n))
     return v / np.linalg.norm(v, axis=0)
 
 
@@ -121,7 +125,7 @@ def test_fis_lod_at_alpha_one():
 
 
 def test_lookup_at_texel_centres_returns_the_texel():
-    tex = RNG.random((6, 8, 8, 3))
+    tex = rng(12).random((6, 8, 8, 3))
     d, _ = cm.CubeMap.directions(8, L)
     got = np.array(cm.CubeMap(tex, L).lookup(d)).T.reshape(6, 8, 8, 3)
     assert np.abs(got - tex).max() < 1e-6
@@ -130,7 +134,8 @@ def test_lookup_at_texel_centres_returns_the_texel():
 def edge_pairs(n=2000, eps=1e-4):
     """Points just either side of a cube edge: (inside face f, across the edge)."""
     F = cm.FACES
-    f, which, c = RNG.integers(0, 6, n), RNG.integers(0, 4, n), RNG.uniform(-1, 1, n)
+    g = rng(13)
+    f, which, c = g.integers(0, 6, n), g.integers(0, 4, n), g.uniform(-1, 1, n)
     s = np.where(which == 0, 1.0, np.where(which == 1, -1.0, c))
     t = np.where(which == 2, 1.0, np.where(which == 3, -1.0, c))
     p = F[f, 0] + s[:, None] * F[f, 1] + t[:, None] * F[f, 2]
@@ -175,10 +180,14 @@ def test_cubemap_rejects_bad_shapes():
 # ---------------------------------------------------------------------------
 
 IRRADIANCE_CASES = {
-    # name: (radiance, exact E(n) for numpy (3, N) normals, bound at texels, bound at lookups)
+    # name: (radiance, exact E(n) for numpy (3, N) normals, bound at texels, bound at
+    # lookups).  The lookup bounds hold the 32^2 map's bilinear error at its worst:
+    # measured over 400 k random directions 6.4e-3 (linear, 0.3 % of 2 pi / 3) and
+    # 4.4e-3 (sky); a 4000-direction sample's maximum ranges 1.9e-3 .. 5.7e-3 with
+    # the seed, so the test reads 100 k directions.
     "constant": (lambda o: L.Array3f(1.0) + 0 * o, lambda n: np.pi + 0 * n[2], 3e-4, 3e-4),
-    "linear": (lambda o: L.Array3f(o.z), lambda n: 2 * np.pi / 3 * n[2], 1e-5, 3e-3),
-    "sky": (sky, lambda n: sky_irradiance(n[2]), 1e-4, 3e-3),
+    "linear": (lambda o: L.Array3f(o.z), lambda n: 2 * np.pi / 3 * n[2], 1e-5, 7e-3),
+    "sky": (sky, lambda n: sky_irradiance(n[2]), 1e-4, 5e-3),
 }
 
 
@@ -194,7 +203,7 @@ def test_irradiance_map_analytic(name):
     degree; the default, cell-averaged read adds at most CELL_MEAN_TOL."""
     radiance, exact, tol_texel, tol_lookup = IRRADIANCE_CASES[name]
     n = cm.texel_directions_np(32).reshape(-1, 3).T
-    v = random_dirs()
+    v = random_dirs(100_000)
     for supersample, extra in ((0, 0.0), (cm.SUPERSAMPLE, CELL_MEAN_TOL)):
         im = cm.irradiance_map(radiance, 32, like=L, supersample=supersample)
         E = im.texels.reshape(-1, 3)
@@ -262,7 +271,7 @@ def test_prefilter_constant_is_constant():
     for lv in p.levels:
         assert np.abs(lv - np.array(c)).max() < 1e-5
     v = random_dirs(100)
-    got = np.array(p.lookup(arr(v), L.Float(RNG.random(100))))
+    got = np.array(p.lookup(arr(v), L.Float(rng(14).random(100))))
     assert np.abs(got - np.array(c)[:, None]).max() < 1e-5
 
 

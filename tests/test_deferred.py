@@ -549,3 +549,62 @@ def test_geometry_gradients_are_one_error():
         dr.backward(img)
     assert "deferred: no geometry gradients: the differentiated parameters %r" % key \
         in error_text(info.value)
+
+
+# ------------------------------------- configurations no other test reaches ---
+
+@pytest.mark.parametrize("normalized", [True, False])
+def test_phong_diffuse_under_a_constant_environment(normalized):
+    """A purely diffuse Phong-family sphere (k_s = 0) under radiance 1: the
+    normalised lobe's f = k_d / pi reflects k_d, the classic one's f = k_d
+    (phong.eval_*_classic) reflects k_d pi: the closed form of the cosine
+    integral, which SH irradiance (exact for a constant) must reproduce."""
+    bsdf = {"type": "blinn_phong", "normalized": normalized, "exponent": 10.0,
+            "diffuse_reflectance": {"type": "rgb", "value": [0.3, 0.3, 0.3]},
+            "specular_reflectance": {"type": "rgb", "value": [0.0, 0.0, 0.0]}}
+    img = render(furnace_scene(bsdf, deferred(ibl_specular="none", hide_emitters=True),
+                               res=12))
+    hit = img.sum(axis=2) > 0
+    expect = 0.3 if normalized else 0.3 * np.pi
+    assert hit.sum() > 50
+    np.testing.assert_allclose(img[hit], expect, rtol=2e-3)
+
+
+def test_one_sided_emission_is_not_seen_from_behind():
+    """pbr's emissive leaves its front side only: a panel seen from the back
+    shows nothing (deferred and path_ref alike), from the front its value."""
+    T = mi.ScalarTransform4f
+    for flip, expect in ((False, 1.5), (True, 0.0)):
+        d = furnace_scene(scenes._pbr(0.5, 0.0, 0.5, emissive={"type": "rgb", "value": 1.5}),
+                          None, res=8)
+        d.pop("sphere")
+        d.pop("env")
+        d["panel"] = {"type": "rectangle", "to_world": T().rotate([1, 0, 0], 180 if flip else 0),
+                      "bsdf": scenes._pbr(0.5, 0.0, 0.5,
+                                          emissive={"type": "rgb", "value": 1.5})}
+        for integ in (deferred(), PATH2):
+            d["integrator"] = integ
+            img = render(d)
+            centre = img[2:6, 2:6]
+            np.testing.assert_allclose(centre, expect, atol=1e-6, err_msg=str((flip, integ)))
+
+
+def test_split_sum_reads_the_prefiltered_map_at_the_mirror_direction():
+    """A near-mirror metal sphere under three bright patches, seen along -z
+    by an orthographic camera: split-sum's reflection must match the Monte
+    Carlo reference (env_samples 512, the BSDF itself) where r, not n,
+    points at a patch.  Measured: relative L1 0.092 at r (split-sum's own
+    error on a roughness-0.15 lobe), 1.07 with the map read at n (the
+    reflections land at the wrong points)."""
+    bsdf = scenes._pbr(1.0, 1.0, 0.15)
+    env = {"type": "envmap", "bitmap": mi.Bitmap(scenes.patch_envmap(64, 32))}
+    img = {}
+    for spec, extra in (("split_sum", {"prefilter_res": 64}), ("mc", {"env_samples": 512})):
+        d = furnace_scene(bsdf, deferred(ibl_diffuse="none", ibl_specular=spec,
+                                         hide_emitters=True, **extra), res=32)
+        d["env"] = env
+        img[spec] = render(d)
+    a, b = img["split_sum"], img["mc"]
+    rel = np.abs(a - b).sum() / np.abs(b).sum()
+    print("\nsplit-sum against Monte Carlo on a mirror-like sphere: relative L1 %.3f" % rel)
+    assert rel < 0.3, rel

@@ -695,3 +695,34 @@ def test_committed_scene_is_what_the_generator_writes(tmp_path, cache):
     a = gltf.import_gltf(fresh, cache_dir=cache, warn=False)
     b = gltf.import_gltf(committed, cache_dir=cache, warn=False)
     assert repr(a.scene) == repr(b.scene) and a.warnings == [] and b.warnings == []
+
+
+def test_node_matrix_is_t_r_s_with_a_non_uniform_scale():
+    """Sec. 3.5.3: M = T R S.  A 90-degree turn about z with scale (2, 1, 1)
+    takes (1, 0, 0) to (0, 2, 0) (S first); S R would give (0, 1, 0)."""
+    from types import SimpleNamespace
+    s45 = math.sqrt(0.5)
+    node = SimpleNamespace(matrix=None, scale=(2.0, 1.0, 1.0),
+                           rotation=(0.0, 0.0, s45, s45), translation=(0.0, 0.0, 5.0))
+    m = gltf.node_matrix(node)
+    np.testing.assert_allclose(m @ np.array([1.0, 0.0, 0.0, 1.0]), [0.0, 2.0, 5.0, 1.0],
+                               atol=1e-12)
+    np.testing.assert_allclose(m @ np.array([0.0, 1.0, 0.0, 1.0]), [-1.0, 0.0, 5.0, 1.0],
+                               atol=1e-12)
+
+
+def test_spot_without_cone_angles_has_the_specs_defaults(tmp_path, cache):
+    """KHR_lights_punctual: innerConeAngle 0, outerConeAngle pi/4 when absent."""
+    b = GltfBuilder()
+    P, N, UV, F = quad(1.0)
+    mesh = b.add_node(mesh=b.add_mesh(P, F, N, UV))
+    lamp = b.add_node(light=b.add_light("spot", 100.0), translation=(0, 2, 0))
+    path = b.save(str(tmp_path / "spot.gltf"), [mesh, lamp])
+    doc = json.loads(open(path).read())
+    doc["extensions"]["KHR_lights_punctual"]["lights"][0].pop("spot", None)
+    with open(path, "w") as f:
+        json.dump(doc, f)
+    d = gltf.load_gltf(path, cache_dir=cache)
+    spot = [v for v in d.values() if isinstance(v, dict) and v.get("type") == "spot_light"]
+    assert len(spot) == 1
+    assert spot[0]["outer_angle"] == pytest.approx(45.0) and spot[0]["inner_angle"] == 0.0

@@ -572,3 +572,31 @@ def test_user_xml_with_mitsuba_builtins(mi, small_search, tmp_path):
                                                              "plastic_ball"}
     for kind, error in res["failed"]:
         assert "\n" not in error
+
+
+def test_rank_puts_the_fastest_candidate_within_tolerance_first():
+    """Two candidates meet the tolerance: the faster ranks first, not the
+    more accurate; those that miss it follow by error."""
+    from types import SimpleNamespace
+    from shading.tools import recommend as rec
+    cands = [{"label": "accurate", "meets": True, "time_s": 0.5, "flip": 0.01},
+             {"label": "fast", "meets": True, "time_s": 0.1, "flip": 0.04},
+             {"label": "miss", "meets": False, "time_s": 0.01, "flip": 0.2}]
+    S = SimpleNamespace(candidates=cands, time_budget=None, metric="flip",
+                        fits=lambda c: True)
+    assert [c["label"] for c in rec._rank(S)] == ["fast", "accurate", "miss"]
+
+
+def test_path_ladder_reaches_the_top_rung():
+    """While the error keeps falling and nothing is good enough, the spp
+    ladder doubles up to and including MAX_PATH_SPP."""
+    from types import SimpleNamespace
+    from shading.tools import recommend as rec
+    ran = []
+
+    def run(label, integ, spp, ms_label, ms, sss_method=None):
+        ran.append(spp)
+        return {"flip": 1.0 / spp}
+    S = SimpleNamespace(max_depth=2, metric="flip", run=run, done=lambda c: False)
+    rec.search_path(S, None)
+    assert ran[-1] == rec.MAX_PATH_SPP and ran == [2 ** k for k in range(len(ran))]

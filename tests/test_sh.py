@@ -254,3 +254,18 @@ def test_ibl_math_runs_without_mitsuba():
     out = json.loads(res.stdout.strip().splitlines()[-1])
     assert out["mitsuba_imported"] is False
     assert abs(out["sh"] - 127 * math.pi / 192) < 1e-5 and 1.5 < out["irr"] < 2.5 and 0 < out["pf"] < 1
+
+
+def test_supersampled_projection_is_tight():
+    """The projection deferred uses (cell means of SUPERSAMPLE^2 sub-samples,
+    the default) of a degree-2 polynomial against its exact projection at
+    the quadrature nodes (supersample=0, exact for polynomials): within
+    1e-3 (measured 3.0e-4, of coefficients up to 6.1).  Sub-samples offset
+    by 0 or 1/4 of a sub-cell instead of 1/2 are 1.3e-2 / 6.4e-3 off."""
+    import drjit.llvm.ad as L
+    f = lambda w: L.Array3f(1.0 + w.x + 2.0 * w.y + 3.0 * w.z + w.x * w.z)
+    exact = sh.sh_project(f, 2, like=L, supersample=0)
+    sup = sh.sh_project(f, 2, like=L)
+    err = np.abs(sup - exact).max()
+    print("supersampled SH projection: max error %.2e" % err)
+    assert err < 1e-3, err

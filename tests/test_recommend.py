@@ -28,10 +28,11 @@ def small_search(monkeypatch):
     """Fewer camera spp and a shorter path_ref ladder, for the tests of
     what happens after the search (errors, budget)."""
     from shading.tools import recommend as rec
-    monkeypatch.setattr(rec, "DEFERRED_SPP", (1, 2))
-    monkeypatch.setattr(rec, "MAX_PATH_SPP", 8)
-    monkeypatch.setattr(rec, "BUILTIN_FRONTS", {p: f if p == "sss" else f[:2]
-                                                for p, f in rec.BUILTIN_FRONTS.items()})
+    # the search's own module globals (shading/tools/recommend/search.py, parts.py)
+    monkeypatch.setattr(rec.search, "DEFERRED_SPP", (1, 2))
+    monkeypatch.setattr(rec.search, "MAX_PATH_SPP", 8)
+    monkeypatch.setattr(rec.parts, "BUILTIN_FRONTS", {p: f if p == "sss" else f[:2]
+                                                      for p, f in rec.BUILTIN_FRONTS.items()})
 TOL = 0.08  # FLIP: deferred sh + split_sum reach it at 4-8 spp, 4-5x faster than path_ref
 
 
@@ -347,7 +348,7 @@ def test_ctrl_c_keeps_what_was_measured(mi, monkeypatch, tmp_path):
         if len(calls) == 3:
             raise KeyboardInterrupt
         return real(*a, **k)
-    monkeypatch.setattr(rec, "measure", interrupted_measure)
+    monkeypatch.setattr(rec.search, "measure", interrupted_measure)
     with pytest.raises(rec.RecommendError) as e:
         shading.recommend(env_sphere_scene(mi), relmse=1e-9, resolution=(8, 6), ref_spp=16,
                           max_ref_spp=16, progress=False, cache_dir=False, out=str(tmp_path),
@@ -409,7 +410,7 @@ def test_greedy_takes_the_best_step_one_part_at_a_time():
     met = [c for c in S.candidates if S.meets(c)]
     assert [(c["a"], c["b"], c["spp"]) for c in met] == [(0, 2, 1)]
     # every candidate differs from the one it stepped from in one part only
-    assert all(c["a"] + c["b"] + rec.DEFERRED_SPP.index(c["spp"]) <= 2 for c in S.candidates)
+    assert all(c["a"] + c["b"] + rec.search.DEFERRED_SPP.index(c["spp"]) <= 2 for c in S.candidates)
 
 
 USER_XML = """<scene version="3.0.0">
@@ -599,4 +600,26 @@ def test_path_ladder_reaches_the_top_rung():
         return {"flip": 1.0 / spp}
     S = SimpleNamespace(max_depth=2, metric="flip", run=run, done=lambda c: False)
     rec.search_path(S, None)
-    assert ran[-1] == rec.MAX_PATH_SPP and ran == [2 ** k for k in range(len(ran))]
+    assert ran[-1] == rec.search.MAX_PATH_SPP and ran == [2 ** k for k in range(len(ran))]
+
+
+def test_every_bench_method_maps_onto_its_part_and_unknown_knobs_are_errors():
+    """Each deferred method of a part's bench family gives that part's
+    settings (its knob owned or declared borrowed), and a method whose knob
+    the part neither owns nor borrows is refused instead of silently
+    dropped."""
+    from dataclasses import replace
+    from shading.tools import recommend as rec
+    from shading.tools.bench import registry as reg
+    n = 0
+    for part in rec.PARTS.values():
+        for m in reg.METHODS.values():
+            if m.family == part.family and m.name.startswith("deferred"):
+                for b in m.budgets:
+                    opt = part.option(m.name, b)
+                    assert set(opt) <= set(part.keys), (part.name, m.name, opt)
+                    n += 1
+    assert n > 30
+    area = rec.PARTS["area"]
+    with pytest.raises(rec.parts.KnobError, match="does not own deferred_area_mc's knob"):
+        replace(area, keys=("area",)).option("deferred_area_mc", 16)

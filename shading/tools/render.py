@@ -79,6 +79,33 @@ def is_gltf(path) -> bool:
     return str(path).lower().endswith(GLTF_EXTENSIONS)
 
 
+def scene_kind(spec) -> str:
+    """How ``spec`` names a scene, the one dispatch of :func:`load_scene`
+    and recommend's SceneSource: 'scene' (a loaded ``mi.Scene``), 'dict'
+    (a ``mi.load_dict`` mapping), 'gltf' or 'xml' (a file that exists),
+    'builder' (a name of ``scenes``); None is the default builder.  A
+    missing file, an unknown name or another type is a one-line
+    :class:`SceneError`."""
+    import mitsuba as mi
+    if spec is None or isinstance(spec, str) and not is_scene_file(spec):
+        name = _scenes_module().DEFAULT_SCENE if spec is None else spec
+        names = _scenes_module().all_names()
+        if name not in names:
+            raise SceneError("no scene file or scene named %r (scenes: %s)"
+                             % (name, ", ".join(names)))
+        return "builder"
+    if isinstance(spec, mi.Scene):
+        return "scene"
+    if isinstance(spec, Mapping):
+        return "dict"
+    if is_scene_file(spec):
+        if not os.path.isfile(str(spec)):
+            raise SceneError("scene file not found: %s" % spec)
+        return "gltf" if is_gltf(spec) else "xml"
+    raise SceneError("a scene is a name, an XML or glTF path, a dict or an mi.Scene, got %s"
+                     % type(spec).__name__)
+
+
 def scene_label(spec=None) -> str:
     """A short name for ``spec``: the builder name, the XML file's stem, or
     ``'scene'`` for a dict or a loaded scene."""
@@ -189,11 +216,12 @@ def load_scene(spec=None, resolution: Optional[Tuple[int, int]] = None,
         raise SceneError("spp must be at least 1, got %d" % spp)
     if spec is None:
         spec = _scenes_module().DEFAULT_SCENE
-    if isinstance(spec, mi.Scene):
+    kind = scene_kind(spec)
+    if kind == "scene":
         if max_depth is not None:
             raise SceneError("max_depth %d cannot be applied to a loaded scene" % max_depth)
         scene = spec
-    elif isinstance(spec, Mapping):
+    elif kind == "dict":
         d = dict(spec)
         if max_depth is not None:
             if not isinstance(d.get("integrator"), Mapping):
@@ -204,13 +232,10 @@ def load_scene(spec=None, resolution: Optional[Tuple[int, int]] = None,
             scene = mi.load_dict(d)
         except Exception as e:
             raise SceneError("cannot load the scene dict: %s" % one_line(e)) from None
-    elif is_scene_file(spec):
+    elif kind in ("xml", "gltf"):
         scene = _load_file(str(spec), resolution, spp, max_depth)
-    elif isinstance(spec, str):
-        scene = _load_builder(spec, resolution, spp, max_depth)
     else:
-        raise SceneError("a scene is a name, an XML path, a dict or an mi.Scene, got %s"
-                         % type(spec).__name__)
+        scene = _load_builder(spec, resolution, spp, max_depth)
     return set_film_and_sampler(scene, resolution, spp)
 
 

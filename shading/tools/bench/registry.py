@@ -326,10 +326,11 @@ def _deferred_volume(scene, d, budget):
 # ------------------------------------------------------------ ambient occlusion
 
 _direct_baseline("path_ref_ao", AO)
-_deferred_method("deferred_ao_none", "env_samples", (1,), (1,),
+_deferred_method("deferred_ao_none", "ao_samples", (1,), (1,),
                  {"ao": "none"},
                  "deferred: split-sum / SH environment without any occlusion (the baseline "
-                 "the AO methods improve on; the knob is unused)", family=AO)
+                 "the AO methods improve on; its knob, the AO part's own, is unused)",
+                 family=AO)
 _deferred_method("deferred_ao_raytraced", "ao_samples", (4, 16, 64), (4, 16),
                  {"ao": "raytraced"},
                  "deferred: ray-traced ambient occlusion, ao_samples cosine rays per pixel, "

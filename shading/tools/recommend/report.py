@@ -1,0 +1,52 @@
+"""The recommendation as text and JSON."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+
+def _json_safe(v):
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    if isinstance(v, dict):
+        return {k: _json_safe(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_json_safe(x) for x in v]
+    if isinstance(v, (np.floating, np.integer)):
+        return _json_safe(v.item())
+    return v
+
+
+def format_table(result: dict, top: int = 8) -> str:
+    """The short table printed by the command."""
+    m = result["metric"]
+    ref = result["reference"]
+    lines = ["%s: %s <= %g%s, %dx%d, reference path_ref %d spp%s (its own noise: flip %.3g, "
+             "relmse %.3g)" % (
+                 result["scene"], m, result["tolerance"],
+                 "" if result["time_budget"] is None else ", time budget %g s"
+                 % result["time_budget"], result["resolution"][0], result["resolution"][1],
+                 ref["spp"], " cached" if ref.get("cached") else "",
+                 ref.get("noise_flip") or math.nan, ref.get("noise_relmse") or math.nan)]
+    lines.append("   %-70s %9s %8s %9s" % ("candidate", "time (s)", "flip", "relmse"))
+    for i, c in enumerate(result["candidates"][:top]):
+        lines.append("%s %-70s %9.4f %8.4f %9.4g" % (
+            "->" if i == 0 and result["integrator"] is not None else ("ok" if c["meets"] else "  "),
+            c["label"][:70], c["time_s"], c["flip"] if c["flip"] is not None else math.nan,
+            c["relmse"] if c["relmse"] is not None else math.nan))
+    lines.append("%d candidates rendered (the full combination count is %d)%s" % (
+        result["rendered"], result["full_combinations"],
+        "; interrupted: what was measured is kept" if result["interrupted"] else ""))
+    for kind, error in result.get("failed", []):
+        lines.append("  %s could not render this scene: %s" % (kind, error))
+    for p, f in result["parts"].items():
+        lines.append("  %s: %s" % (p, f["source"]))
+    if result["materials"]:
+        lines.append("per material, on its own pixels (%d extra renders, %d reused from the "
+                     "search):" % (result.get("note_renders", 0),
+                                   result.get("note_renders_reused", 0)))
+    for c in result["materials"]:
+        lines.append("  * " + c["text"])
+    return "\n".join(lines)

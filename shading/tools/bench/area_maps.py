@@ -683,10 +683,10 @@ def methods(shape: str, lights, views, roughness, ltc_sizes=LTC_SIZES,
         t = rp.sphere_light(zero, nz, vw, alpha, _vec(m, [l["center"] for l in lights]),
                             m.Float(np.array([l["radius"] for l in lights], dtype=np.float32)))
     elif shape == "rectangle":
-        t = rp.rectangle_light(zero, nz, vw, alpha, c, ax, ay,
+        t = rp.rectangle_light(zero, nz, vw, alpha, center, axes[0], axes[1],
                                _vec(m, [l["normal"] for l in lights]))
     else:
-        t = rp.disc_light(zero, nz, vw, alpha, c, _vec(m, [l["normal"] for l in lights]),
+        t = rp.disc_light(zero, nz, vw, alpha, center, _vec(m, [l["normal"] for l in lights]),
                           m.Float(np.array([l["radius"] for l in lights], dtype=np.float32)))
     f_s = eval_pbr(vw, t.l_specular, metal, diffuse=False)
     f_d = eval_pbr(vw, t.l_diffuse, diel, specular=False) \

@@ -15,8 +15,12 @@ import pytest
 import scenes
 
 CONFIGS = [
+    # few taps (pcss: 2 x 2 search, 2 x 2 filter; 4 contact steps): under
+    # gouraud every light's lookups run three times in one kernel, and the
+    # defaults (6 x 6, 8 x 8, 16) took LLVM 88 s to compile on lights_showcase
+    # (8.9 s like this); every tap count runs the same code
     dict(area="ltc", shadows="pcss", ao="gtao", shading="gouraud", contact_shadows=True,
-         ltc_size=16),
+         ltc_size=16, pcss_search=2, pcss_samples=2, contact_steps=4),
     dict(area="representative_point", shadows="pcf", ao="ssao", shading="flat"),
     dict(area="mc", shadows="volume", ao="raytraced", ao_samples=2),
     dict(area="ltc", shadows="shadow_map", ao="material"),

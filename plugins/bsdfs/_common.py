@@ -31,6 +31,22 @@ import drjit as dr
 import mitsuba as mi
 
 
+def lane_wide(value, si):
+    """``value`` at the width of ``si``'s lanes.
+
+    A constant texture evaluates to one lane; every later operation with a
+    wide array then broadcasts it, and reverse-mode AD answers each
+    broadcast with a horizontal reduction that Dr.Jit evaluates as a kernel
+    of its own.  One backward pass through pbr's tabulated Kulla-Conty
+    sample + eval on 256 lanes made 332 reductions (56 s of cold LLVM
+    compilation); widened once, 14 (7.7 s).  The value is unchanged
+    (x + 0)."""
+    n = dr.width(si.wi)
+    if dr.width(value) == n or n <= 1:
+        return value
+    return value + dr.zeros(type(value), n)
+
+
 #: Kinds of attribute: how the BSDF itself evaluates the texture.
 COLOR, SCALAR = 3, 1
 

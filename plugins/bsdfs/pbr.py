@@ -70,7 +70,7 @@ import drjit as dr
 import mitsuba as mi
 import numpy as np
 
-from plugins.bsdfs._common import COLOR, SCALAR, texture_attributes
+from plugins.bsdfs._common import COLOR, SCALAR, lane_wide, texture_attributes
 from plugins.common import (ParameterError, check_keys, finish_mixture_sample, get_bool,
                             get_choice, get_texture, texture_values)
 from shading.config import GEOMETRIES, MULTISCATTER_FRESNEL, ConfigError, PbrConfig
@@ -141,11 +141,11 @@ class PbrBSDF(mi.BSDF):
     # ------------------------------------------------------------ helpers
     def _params(self, si, active):
         return physical_params_pbr(
-            self.m_base_color.eval(si, active),
-            self.m_metallic.eval_1(si, active),
-            self.m_roughness.eval_1(si, active),
-            self.m_anisotropic.eval_1(si, active),
-            self.m_specular.eval_1(si, active))
+            lane_wide(self.m_base_color.eval(si, active), si),
+            lane_wide(self.m_metallic.eval_1(si, active), si),
+            lane_wide(self.m_roughness.eval_1(si, active), si),
+            lane_wide(self.m_anisotropic.eval_1(si, active), si),
+            lane_wide(self.m_specular.eval_1(si, active), si))
 
     @staticmethod
     def _lobes(ctx):

@@ -39,7 +39,7 @@ eval/pdf, not the choice of directions.  Backfacing ``wi`` reflects nothing.
 import drjit as dr
 import mitsuba as mi
 
-from plugins.bsdfs._common import COLOR, SCALAR, texture_attributes
+from plugins.bsdfs._common import COLOR, SCALAR, lane_wide, texture_attributes
 from plugins.common import check_keys, finish_mixture_sample, get_bool, get_texture
 from shading import diffuse
 from shading import phong as model
@@ -110,9 +110,9 @@ def make_lobe_bsdf(name, lobe):
         # -- helpers --------------------------------------------------------
 
         def _params(self, si, active):
-            k_d = self.m_diffuse.eval(si, active)
-            k_s = self.m_specular.eval(si, active)
-            n = model.clamp_exponent(self.m_exponent.eval_1(si, active))
+            k_d = lane_wide(self.m_diffuse.eval(si, active), si)
+            k_s = lane_wide(self.m_specular.eval(si, active), si)
+            n = model.clamp_exponent(lane_wide(self.m_exponent.eval_1(si, active), si))
             return k_d, k_s, n
 
         def _prob_specular(self, k_d, k_s, n, has_d, has_s):

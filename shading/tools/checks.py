@@ -52,9 +52,15 @@ def random_directions(n: int, seed: int, upper_only: bool = False) -> mi.Vector3
 
 def surface_interaction(wi, n: int, uv=(0.5, 0.5)) -> mi.SurfaceInteraction3f:
     """A surface interaction at the origin with local frame = world frame;
-    ``wi`` is one direction (broadcast to the n lanes) or n of them."""
+    ``wi`` is one direction (broadcast to the n lanes) or n of them.
+
+    The broadcast is done here, once: a one-lane wi would keep everything
+    computed from it one lane wide, and reverse-mode AD answers every later
+    broadcast with a horizontal reduction evaluated as a kernel of its own
+    (the tabulated Kulla-Conty gradient check compiled 202 of them, 30 s
+    cold, for 256 lanes)."""
     si = dr.zeros(mi.SurfaceInteraction3f, n)
-    si.wi = wi if isinstance(wi, mi.Vector3f) else mi.Vector3f(wi)
+    si.wi = (wi if isinstance(wi, mi.Vector3f) else mi.Vector3f(wi)) + dr.zeros(mi.Vector3f, n)
     si.uv = mi.Point2f(*uv)
     si.n = mi.Normal3f(0, 0, 1)
     si.sh_frame = mi.Frame3f(mi.Vector3f(1, 0, 0), mi.Vector3f(0, 1, 0), mi.Vector3f(0, 0, 1))

@@ -23,13 +23,13 @@ def first_float(value) -> float:
 
 def scene_has_emissive_bsdf(scene) -> bool:
     """Whether any shape's BSDF reports the 'emissive' attribute (pbr does
-    when its emissive was given or is non-zero; twosided forwards the
-    question).  Checked in Python once per render, so an integrator adds
+    when its emissive was given or is non-zero), inside any wrapper.  Checked in Python once per render, so an integrator adds
     the emission lookup to its kernel only for scenes that need it."""
+    from plugins.bsdfs import layers
     for shape in scene.shapes():
-        bsdf = shape.bsdf()
-        if bsdf is not None and bool(dr.any(bsdf.has_attribute("emissive"))):
-            return True
+        for bsdf in layers(shape.bsdf()).leaves():     # inside normalmap & co.
+            if bsdf is not None and bool(dr.any(bsdf.has_attribute("emissive"))):
+                return True
     return False
 
 

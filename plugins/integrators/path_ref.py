@@ -110,6 +110,7 @@ import mitsuba as mi
 
 from plugins.common import check_keys, get_bool, get_int
 from plugins.integrators._common import check_no_geometry_gradients, scene_has_emissive_bsdf
+from plugins.integrators.surfaces import Surfaces
 from shading.estimators import finite, mis_weight_power, relative_grad
 from mitsuba.ad.integrators.common import RBIntegrator
 from plugins.bsdfs import describe as describe_material
@@ -329,6 +330,9 @@ class PathRefIntegrator(RBIntegrator):
         # Emissive materials (pbr's emissive): looked up only in scenes that
         # have one (a Python check, so other scenes' kernels do not change).
         emissive = scene_has_emissive_bsdf(scene)
+        # normalmap and bumpmap hide the emissive attribute of the material
+        # they wrap: read it on the material inside (plugins.integrators.surfaces)
+        surfaces = Surfaces(scene) if emissive else None
         # Subsurface media (the subsurface BSDF): the random walk is added to
         # the kernel only for scenes that have one (issue 14).
         sss_shapes = subsurface_shapes(scene, PLUGIN)
@@ -466,7 +470,8 @@ class PathRefIntegrator(RBIntegrator):
             if dr.hint(emissive, mode="scalar"):
                 front = show & si.is_valid() & (mi.Frame3f.cos_theta(si.wi) > 0)
                 with dr.resume_grad(when=ad):
-                    Le_mat = mi.Spectrum(bsdf.eval_attribute_3("emissive", si, front))
+                    b_e = surfaces.emitting(bsdf) if surfaces else bsdf
+                    Le_mat = mi.Spectrum(b_e.eval_attribute_3("emissive", si, front))
                     Le = Le + finite(β * dr.select(front, Le_mat, 0.0))
 
             # -------------------------- Emitter sampling -------------------------

@@ -24,11 +24,13 @@ class RenderState:
     """What one render of ``deferred`` holds: the sensor (and whether it is
     orthographic), the film positions of the camera samples (set by
     ``sample_rays``, read by the screen-space passes), the light-visibility
-    objects built for this render (plugins.integrators.deferred.visibility)."""
+    objects built for this render (plugins.integrators.deferred.visibility),
+    the scene's wrapped materials (plugins.integrators.surfaces.Surfaces)."""
     sensor: Any = None
     orthographic: bool = False
     pixel: Any = None
     visibility: Any = None
+    surfaces: Any = None
 
 
 @dataclass
@@ -37,7 +39,10 @@ class GBuffer:
     (behind hidden area emitters), ``bsdf`` their BSDFs, ``valid`` the
     lanes that hit a surface, ``materials`` (plugins.integrators.deferred.
     materials.Materials) the per-lane material models, ``ad`` whether the
-    values are computed attached (a differential pass)."""
+    values are computed attached (a differential pass), ``resolved`` the
+    hits shaded through their wrappers (plugins.integrators.surfaces.
+    Resolved; None in a scene without wrappers: ``si`` and ``bsdf`` are
+    then the hits' own)."""
     scene: Any
     sampler: Any
     settings: Any
@@ -52,6 +57,7 @@ class GBuffer:
     env_cache: dict = field(default_factory=dict)
     warned: set = field(default_factory=set)
     curvature: Optional[Any] = None
+    resolved: Optional[Any] = None
 
     def replicated(self, si, active, n):
         """n copies of every shading point, lane i n + j for point i, copy j

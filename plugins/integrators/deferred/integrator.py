@@ -240,9 +240,15 @@ from plugins.integrators.deferred.materials import MODEL_SUBSURFACE, Materials
 from plugins.integrators.deferred.settings import PLUGIN, DeferredSettings, docstring_table
 from plugins.integrators.deferred.subsurface import curvature_gbuffer
 from plugins.integrators.deferred.visibility import LightVisibility
+from plugins.integrators.surfaces import Surfaces
 from shading.estimators import finite
 
 __doc__ = __doc__.replace("{parameters}", docstring_table())
+
+#: Surfaces a camera ray passes through at most in a ``mask``'s stochastic
+#: transparency (beyond, the last surface is shaded as opaque): foliage
+#: cards and hair rarely stack deeper in one pixel.
+MASK_LAYERS = 8
 
 
 class DeferredIntegrator(ADIntegrator):
@@ -277,7 +283,8 @@ class DeferredIntegrator(ADIntegrator):
     # ------------------------------------------------------------ precompute
     def _render_state(self, scene):
         if self._state is None:         # called through a wrapper (aov) without render()
-            self._state = RenderState(visibility=LightVisibility(self.s, scene))
+            self._state = RenderState(visibility=LightVisibility(self.s, scene),
+                                      surfaces=Surfaces(scene))
         return self._state
 
     def precompute(self, scene) -> float:
@@ -323,7 +330,8 @@ class DeferredIntegrator(ADIntegrator):
             sensor = scene.sensors()[sensor]
         self._state = RenderState(sensor=sensor,
                                   orthographic=str(sensor).startswith("OrthographicCamera"),
-                                  visibility=LightVisibility(self.s, scene, sensor))
+                                  visibility=LightVisibility(self.s, scene, sensor),
+                                  surfaces=Surfaces(scene))
 
     def render(self, scene, sensor=0, seed=0, spp=0, develop=True, evaluate=True):
         self._use_sensor(scene, sensor)
@@ -411,9 +419,10 @@ class DeferredIntegrator(ADIntegrator):
         return ray, weight, splatting_pos
 
     # ------------------------------------------------------------ shading
-    def _first_hit(self, scene, ray, active):
+    def _first_hit(self, scene, ray, active, sampler, surfaces):
         """The surface the camera ray sees (behind area emitters when they
-        are hidden), as path_ref finds it."""
+        are hidden, through the lanes a ``mask`` lets pass), as path_ref
+        finds it."""
         pi = scene.ray_intersect_preliminary(ray, coherent=True, active=active)
         if self.s.hide_emitters:
             skip = active & pi.is_valid() & (pi.shape.emitter() != None)  # noqa: E711
@@ -423,7 +432,29 @@ class DeferredIntegrator(ADIntegrator):
         flags = mi.RayFlags.All
         if self.s.sss == "preintegrated":
             flags = flags | mi.RayFlags.dNSdUV          # the curvature's dn/du, dn/dv
-        return pi.compute_surface_interaction(ray, ray_flags=flags), pi
+        si = pi.compute_surface_interaction(ray, ray_flags=flags)
+        if surfaces.has_mask:
+            si, pi = self._through_masks(scene, ray, si, pi, active, sampler, surfaces, flags)
+        return si, pi
+
+    def _through_masks(self, scene, ray, si, pi, active, sampler, surfaces, flags):
+        """Stochastic transparency: a lane whose hit has opacity alpha
+        passes through it with probability 1 - alpha (Mitsuba's ``mask``
+        as path_ref samples it), up to MASK_LAYERS surfaces deep."""
+        pending = mi.Bool(active)       # lanes whose current hit is yet to be tested
+        for _ in range(MASK_LAYERS):
+            valid = pending & si.is_valid()
+            alpha = surfaces.opacity(si, si.bsdf(ray), valid)
+            through = valid & (sampler.next_1d(valid) >= alpha)
+            pending = through
+            if not dr.any(through):
+                break
+            ray_k = si.spawn_ray(ray.d)
+            pi_k = scene.ray_intersect_preliminary(ray_k, coherent=True, active=through)
+            si_k = pi_k.compute_surface_interaction(ray_k, ray_flags=flags)
+            si = dr.select(through, si_k, si)
+            pi = dr.select(through, pi_k, pi)
+        return si, pi
 
     def sample(self, mode, scene, sampler, ray, δL=None, state_in=None, active=True, **kwargs):
         """Shade one camera ray per lane; see ADIntegrator.sample.  Every
@@ -444,13 +475,18 @@ class DeferredIntegrator(ADIntegrator):
         """G-buffer -> emission -> AO -> lighting at the shading frequency
         -> the subsurface pass."""
         s = self.s
-        si, pi = self._first_hit(scene, ray, active)
+        state = self._render_state(scene)
+        si, pi = self._first_hit(scene, ray, active, sampler, state.surfaces)
         valid = active & si.is_valid()
         bsdf = si.bsdf(ray)
-        g = GBuffer(scene=scene, sampler=sampler, settings=s, state=self._render_state(scene),
+        resolved = None
+        if state.surfaces:              # normal maps, two-sided, masks: the material inside
+            resolved = state.surfaces.resolve(si, bsdf, valid)
+            si, bsdf = resolved.si, resolved.bsdf
+        g = GBuffer(scene=scene, sampler=sampler, settings=s, state=state,
                     ray=ray, pi=pi, si=si, bsdf=bsdf, valid=valid,
                     materials=Materials(scene, bsdf), ad=ad, env_cache=self._cache,
-                    warned=self._warned)
+                    warned=self._warned, resolved=resolved)
 
         # ---------------------- Emission toward the camera ----------------------
         show = mi.Bool(active)

@@ -24,6 +24,7 @@ import drjit as dr
 import mitsuba as mi
 
 from plugins.bsdfs import describe as describe_material
+from plugins.bsdfs import layers
 from shading import phong as phong_model
 from shading.config import PbrConfig
 from shading.lobe_albedo import albedo_lobe
@@ -45,7 +46,8 @@ def material_model(inst) -> tuple:
     multiscatter_fresnel), ('phong' | 'blinn_phong', normalized),
     ('lambert',), ('subsurface',) or ('other',).  A wrapped material
     (twosided, normalmap, ...) is 'other': Monte Carlo, never a guessed
-    model."""
+    model (deferred shades the material inside, after resolving the
+    wrappers per lane: plugins.integrators.surfaces)."""
     if inst is None:
         return MODEL_OTHER
     d = describe_material(inst)
@@ -63,12 +65,15 @@ def material_model(inst) -> tuple:
 
 
 def scene_models(scene) -> list:
-    """Distinct model keys of the scene's BSDFs, in a stable order."""
+    """Distinct model keys of the scene's materials (inside their wrappers,
+    which deferred resolves: plugins.integrators.surfaces), in a stable
+    order."""
     keys = []
     for shape in scene.shapes():
-        key = material_model(shape.bsdf())
-        if key not in keys:
-            keys.append(key)
+        for inst in layers(shape.bsdf()).leaves():
+            key = material_model(inst)
+            if key not in keys:
+                keys.append(key)
     return keys
 
 

@@ -60,6 +60,10 @@ SKY_EXR = os.path.join(DIR, "sky.exr")
 #: written by make_sun_env.py, where the IBL approximations break.
 SUN_EXR = os.path.join(DIR, "sun_env.exr")
 
+#: The neutral studio environment (grey dome and backdrop, three soft boxes)
+#: written by make_studio_env.py: what lights a glTF asset without lights.
+STUDIO_EXR = os.path.join(DIR, "studio.exr")
+
 #: Plugins of this project the scenes use (tests skip while one is missing).
 PLUGINS_USED = {
     "cornell_pbr": ("path_ref", "pbr", "lambert", "area_light"),

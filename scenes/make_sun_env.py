@@ -93,8 +93,10 @@ def radiance(d: np.ndarray) -> np.ndarray:
     return np.where(in_sun[..., None], sun_radiance(), out)
 
 
-def make(width: int = 128, height: int = 64, supersample: int = SUPERSAMPLE) -> np.ndarray:
-    """The environment as a float32 (height, width, 3) linear RGB map."""
+def make(width: int = 128, height: int = 64, supersample: int = SUPERSAMPLE,
+         radiance=radiance) -> np.ndarray:
+    """The environment ``radiance`` (a function of unit directions, as
+    :func:`radiance`) as a float32 (height, width, 3) linear RGB map."""
     n = supersample
     offsets = (np.arange(n) + 0.5) / n
     su, sv = np.meshgrid(offsets, offsets, indexing="xy")

@@ -11,7 +11,8 @@ against something the importer did not compute:
   spec's channel assignment (B metallic, G roughness, R occlusion);
 - orientation: which image quadrant a texel lands in, from the geometry
   alone (glTF's UV origin is the top-left texel);
-- units: lux and candela divided by 683 lm/W.
+- units: lux, candela and nits taken as the renderer's values (the viewers'
+  convention, the default), or divided by 683 lm/W when asked.
 """
 from __future__ import annotations
 
@@ -28,7 +29,7 @@ from scenes.make_gltf_scene import NEAREST, GltfBuilder, cube, quad, quat_axis_a
 from shading.tools import gltf
 from shading.tools.imageio import srgb_eotf
 
-K = 683.0  # lm/W, the conversion the loader documents
+K = 1.0  # the default luminous efficacy: photometric values as they are (viewers' convention)
 
 #: Assets without a camera get a framing one, with a warning; the tests of
 #: the warnings record them with pytest.warns all the same.
@@ -401,7 +402,8 @@ def test_normal_map_axes_and_scale(tmp_path, cache):
 
 
 def test_light_units(tmp_path, cache):
-    """Lux and candela over 683 lm/W, times the colour; range -> radius;
+    """Lux and candela as they are (over 683 lm/W when asked), times the
+    colour; range -> radius;
     cone angles radians -> degrees; directions along the node's -Z."""
     b = GltfBuilder()
     nodes = [b.add_node(light=b.add_light("directional", 1000.0, (1.0, 0.5, 0.25))),
@@ -429,11 +431,12 @@ def test_light_units(tmp_path, cache):
     # rotated -90 degrees about x, the node's -Z points down (-y)
     np.testing.assert_allclose(np.subtract(spot["target"], spot["position"]), [0, -1, 0],
                                atol=1e-9)
-    # luminous_efficacy=1 reads the values as radiometric
+    # luminous_efficacy=683 reads the photometric values as W (lm / 683)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", gltf.GltfWarning)
-        d1 = gltf.load_gltf(path, cache_dir=cache, luminous_efficacy=1.0)
-    np.testing.assert_allclose(d1["light_1"]["intensity"]["value"], [10.0, 20.0, 40.0])
+        d1 = gltf.load_gltf(path, cache_dir=cache, luminous_efficacy=683.0)
+    np.testing.assert_allclose(d1["light_1"]["intensity"]["value"],
+                               np.array([10.0, 20.0, 40.0]) / 683.0)
 
 
 def test_spot_edge_against_gltf_recommendation():
@@ -528,7 +531,7 @@ def test_camera_choice_by_index_and_name(tmp_path, cache):
 
 def test_no_camera_no_light_defaults_frame_the_asset(tmp_path, cache):
     """A lone cube off the origin: the default camera's central ray hits it
-    and the sky lights it; both defaults are announced."""
+    and the studio environment lights it; both defaults are announced."""
     import mitsuba as mi
     b = GltfBuilder()
     P, N, UV, F = cube(0.3)
@@ -537,8 +540,9 @@ def test_no_camera_no_light_defaults_frame_the_asset(tmp_path, cache):
     with pytest.warns(gltf.GltfWarning) as rec:
         d = gltf.load_gltf(path, resolution=(16, 16), cache_dir=cache)
     text = " | ".join(str(w.message) for w in rec)
-    assert "no camera" in text and "sky" in text and path in text
+    assert "no camera" in text and "studio" in text and path in text
     assert d["environment"]["type"] == "envmap"
+    assert d["environment"]["filename"].endswith("studio.exr")
     scene = mi.load_dict(d)
     ray, _ = scene.sensors()[0].sample_ray(0.0, 0.5, mi.Point2f(0.5, 0.5), mi.Point2f(0.5))
     assert bool(np.array(scene.ray_intersect(ray).is_valid())[0])
@@ -549,10 +553,11 @@ def test_no_camera_no_light_defaults_frame_the_asset(tmp_path, cache):
 
 
 def test_unsupported_features_warn_once_each(tmp_path, cache):
-    """BLEND (two materials), MASK, vertex colours, tangents, an unknown
-    used extension, points, an animation, a skin: one warning per feature,
-    each naming the file and the feature (KHR_texture_transform, supported,
-    none)."""
+    """Vertex colours under a texture, tangents beside a normal map, an
+    unknown used extension, points, an animation, a skin: one warning per
+    feature, each naming the file and the feature (KHR_texture_transform,
+    BLEND, MASK, COLOR_0 on an untextured material, TANGENT without a
+    normal map and an emissive normal-mapped material are supported: none)."""
     import pygltflib as g
     b = GltfBuilder()
     tex = b.add_texture(np.zeros((1, 1, 3)))
@@ -565,8 +570,10 @@ def test_unsupported_features_warn_once_each(tmp_path, cache):
     b.use_extension("KHR_texture_transform")
     b.use_extension("KHR_materials_clearcoat")
     P, N, UV, F = quad(1.0)
-    extra = {"COLOR_0": (np.ones((4, 4)), "VEC4"), "TANGENT": (np.ones((4, 4)), "VEC4")}
-    meshes = [b.add_mesh(P, F, N, UV, m, extra_attributes=extra if m == m_blend else None)
+    colour = {"COLOR_0": (np.ones((4, 4)), "VEC4"), "TANGENT": (np.ones((4, 4)), "VEC4")}
+    extra = {m_blend: colour, m_mask: {"COLOR_0": colour["COLOR_0"]},
+             m_glow: {"TANGENT": colour["TANGENT"]}}
+    meshes = [b.add_mesh(P, F, N, UV, m, extra_attributes=extra.get(m))
               for m in (m_blend, m_blend2, m_mask, m_glow)]
     pts = b.add_mesh(P, F, N, UV, m_blend2)
     b.doc.meshes[pts].primitives[0].mode = 0
@@ -577,8 +584,8 @@ def test_unsupported_features_warn_once_each(tmp_path, cache):
     nodes.append(b.add_node(camera=b.add_perspective(0.8), translation=(0, 1, 3)))
     path = b.save(str(tmp_path / "unsupported.glb"), nodes)
     imp = gltf.import_gltf(path, cache_dir=cache, warn=False)
-    features = ["KHR_materials_clearcoat", "alphaMode BLEND", "alphaMode MASK", "COLOR_0", "TANGENT", "POINTS",
-                "animations", "skins", "normal map on an emissive material"]
+    features = ["KHR_materials_clearcoat", "COLOR_0 under a base colour texture", "TANGENT",
+                "POINTS", "animations", "skins"]
     for f in features:
         hits = [w for w in imp.warnings if f in w]
         assert len(hits) == 1, (f, imp.warnings)

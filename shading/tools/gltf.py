@@ -25,13 +25,25 @@ diag(-1, 1, -1).  glTF's texture origin is the top-left texel with v down,
 and so is Mitsuba's (``bitmap`` at v = 0 reads the image's first row,
 checked), so UVs are copied as they are.
 
-Photometric quantities become radiometric ones by dividing by the luminous
-efficacy K_m = 683 lm/W (:data:`LUMINOUS_EFFICACY`; the definition of the
-candela at 555 nm, so exact for that wavelength only and an approximation for
-white light): a directional light's lux become W/m^2 (``irradiance``), a
-point or spot light's candela become W/sr (``intensity``), an emissive
-material's cd/m^2 (emissive factor x texture x ``emissiveStrength``) become
-W/(m^2 sr).  ``luminous_efficacy=1`` reads every value as radiometric.
+Units: the viewers' convention.  glTF's photometric numbers are taken as
+the renderer's values (``luminous_efficacy`` 1, the default): an emissive
+material's cd/m^2 (emissiveFactor x emissiveTexture x ``emissiveStrength``)
+are its radiance, a point or spot light's candela its ``intensity``, a
+directional light's lux its ``irradiance``, and the environment's texels
+radiance; the camera applies an exposure of EV stops and a tone mapper
+(``shading.tools.tonemap``):
+
+    pixel = tonemap(2^EV x L),   EV = 0 by default,
+
+so emissive 1 (or a white Lambert surface under irradiance pi) is a pixel
+at 1 before tone mapping, as in the Khronos sample viewer, three.js and
+Filament with exposure 1 (Filament's EV100 exposure is 1 / (1.2 x
+2^EV100): EV100 = log2(1/1.2) is this EV 0).  The default environment
+(``scenes/studio.exr``) gives a white surface facing up radiance 1.
+``luminous_efficacy=683`` instead divides every photometric value by
+K_m = 683 lm/W (:data:`LUMINOUS_EFFICACY`, the candela's definition at
+555 nm) to read W/m^2, W/sr and W/(m^2 sr); the environment then needs the
+same scale and the exposure log2(683) = 9.4 stops more.
 
 What maps to what
 -----------------
@@ -49,16 +61,26 @@ pbrMetallicRoughness                       ``pbr`` (id ``material_<i>``):
   metallicFactor x texture B (linear)        ``metallic``
   roughnessFactor x texture G (linear)       ``roughness``
 occlusionTexture R, strength (linear)      ``ao`` = 1 + strength (R - 1)
-emissiveFactor x emissiveTexture (sRGB)    ``emissive`` / 683
+emissiveFactor x emissiveTexture (sRGB)    ``emissive`` (/ luminous_efficacy)
   x KHR_materials_emissive_strength
 normalTexture, scale (linear)              Mitsuba's ``normalmap`` around ``pbr``
-doubleSided                                Mitsuba's ``twosided`` around the rest
+doubleSided                                Mitsuba's ``twosided`` around that
+alphaMode MASK, alphaCutoff                Mitsuba's ``mask`` around the rest, opacity
+                                             1 where alpha >= cutoff else 0
+alphaMode BLEND                            ``mask`` with opacity = alpha (stochastic
+                                             transparency: no sorting, no order
+                                             dependence; noise instead of a
+                                             rasteriser's over-blending)
+COLOR_0 (linear)                           the primitive's material copy
+                                             ``material_<i>_vertex_color`` whose
+                                             base_color is the mesh attribute
+                                             ``vertex_color`` = COLOR_0 x factor
 sampler wrapS (wrapT if it differs: warn)  ``wrap_mode`` repeat / mirror / clamp
 sampler magFilter NEAREST                  ``filter_type`` nearest (else bilinear)
 texCoord (one set per material)            the primitive's TEXCOORD_<set> as its UVs
 KHR_texture_transform                      ``bitmap`` ``to_uv`` = T R S (its texCoord too)
-KHR_lights_punctual directional (lux)      ``directional_light``, irradiance = I/683
-  point (cd), range                        ``point_light``, intensity = I/683,
+KHR_lights_punctual directional (lux)      ``directional_light``, irradiance = I
+  point (cd), range                        ``point_light``, intensity = I,
                                              radius = range (none: inf)
   spot (cd), inner/outerConeAngle          ``spot_light``, angles in degrees
 camera perspective yfov, aspectRatio,      ``perspective`` fov (y axis), film
@@ -78,18 +100,22 @@ epsilon 0 (Karis 2013, Eq. 9), exactly.
 Defaults: the first camera met in the default scene's nodes (depth first),
 or the one named (``camera=`` index into ``cameras`` or its name); with no
 camera, a 40-degree perspective camera on the +Z side, a little above,
-framing the bounding sphere.  With no punctual light, the project's sky
-(``scenes/sky.exr``, Mitsuba's ``envmap``, +Y up) lights the asset.  Both
-come with a warning.
+framing the bounding sphere.  With no punctual light, the neutral studio
+environment (``scenes/studio.exr``, made by scenes/make_studio_env.py:
+grey dome, grey backdrop below the horizon, three soft boxes; Mitsuba's
+``envmap``, +Y up) lights the asset.  Both come with a warning.
 
 Reported, never silently dropped (one :class:`GltfWarning` per feature and
 asset, naming it): animations, skins (JOINTS/WEIGHTS), morph targets,
-alphaMode MASK/BLEND (rendered opaque), vertex colours (COLOR_n), tangents
+vertex colours beyond COLOR_0 and COLOR_0 under a base colour texture,
+tangents (on materials with a normal map)
 (Mitsuba derives the tangent frame from the UV derivatives), points and
-lines, materials whose textures use several UV sets, samplers with different wrapS/wrapT, a normal map on an emissive material
-(Mitsuba's ``normalmap`` hides the ``pbr`` attributes that ``path_ref``
-reads for emission and ``deferred`` for shading: measured, they come back as
-zeros), every other extension used, scenes other than the default.
+lines, materials whose textures use several UV sets, samplers with
+different wrapS/wrapT, every other extension used, scenes other than the
+default.  Mitsuba's ``normalmap`` hides the ``pbr`` attributes inside it
+from a vectorised attribute call; ``path_ref`` (emission) and ``deferred``
+(everything) read them on the material inside
+(plugins.integrators.surfaces).
 Single-sided materials are black from behind (a path tracer cannot cull back
 faces); minification filters (mipmaps) are bilinear lookups.  Errors (a
 one-line :class:`GltfError` naming the file): not glTF 2.0, unreadable JSON
@@ -103,6 +129,7 @@ material keeps its attributes for ``path_ref`` and ``deferred``.
 from __future__ import annotations
 
 import base64
+import copy
 import hashlib
 import io
 import json
@@ -122,6 +149,13 @@ from .gltf_validate import GltfError
 #: Luminous efficacy K_m (lm/W) of the candela's definition (555 nm):
 #: photometric value / K_m = radiometric value.
 LUMINOUS_EFFICACY = 683.0
+
+#: Integrators given ``max_depth`` (load_gltf's argument) when named by a
+#: string: the path tracers; the others (deferred, direct, depth, aov,
+#: ambient_occlusion) do not take it.
+MAX_DEPTH_INTEGRATORS = ("path_ref", "path", "prb", "prb_basic", "prb_projective",
+                         "direct_projective", "volpath", "volpathmis", "prbvolpath",
+                         "ptracer")
 
 #: Film height when neither the caller nor the camera fixes it.
 DEFAULT_HEIGHT = 256
@@ -488,11 +522,11 @@ class _Importer:
         if "POSITION" not in attrs:
             self.r.fail("%s has no POSITION attribute" % what)
         for name in attrs:
-            if name.startswith("COLOR_"):
-                self.warn("vertex colours (%s) are not rendered" % name)
+            if name.startswith("COLOR_") and name != "COLOR_0":
+                self.warn("vertex colours %s are not rendered (COLOR_0 is)" % name)
             elif name.startswith(("JOINTS_", "WEIGHTS_")):
                 self.warn("skins (skeletal animation): meshes are imported in their bind pose")
-            elif name == "TANGENT":
+            elif name == "TANGENT" and self.material_has_normal_map(prim.material):
                 self.warn("TANGENT attributes are ignored: Mitsuba's normalmap derives the "
                           "tangent frame from the UV derivatives")
         P = self.r.accessor(attrs["POSITION"]).astype(np.float32)[:, :3]
@@ -510,6 +544,12 @@ class _Importer:
         N = self.r.accessor(attrs["NORMAL"]).astype(np.float32)[:, :3] \
             if "NORMAL" in attrs else None
         mat_id = self.material(prim.material)
+        C = None
+        if "COLOR_0" in attrs:
+            C = self.r.accessor(attrs["COLOR_0"]).astype(np.float32)
+            if len(C) != len(P):
+                self.r.fail("%s: COLOR_0 has %d values for %d vertices" % (what, len(C), len(P)))
+            mat_id, C = self.vertex_coloured(prim.material, mat_id, C)
         uv_set = self.material_uv.get(prim.material, 0)
         uv_name = "TEXCOORD_%d" % uv_set
         UV = self.r.accessor(attrs[uv_name]).astype(np.float32)[:, :2] \
@@ -517,7 +557,7 @@ class _Importer:
         if UV is None and self.material_textured.get(prim.material):
             self.warn("%s has no %s for its material's textures: they are read at "
                       "Mitsuba's default UVs" % (what, uv_name))
-        filename = self.write_ply(P, F.astype(np.uint32), N, UV)
+        filename = self.write_ply(P, F.astype(np.uint32), N, UV, C)
         shape = {"type": "ply", "filename": filename, "to_world": _transform(world),
                  "bsdf": {"type": "ref", "id": mat_id}}
         if N is None:
@@ -528,11 +568,11 @@ class _Importer:
             self.r.fail("%s: its vertices in world space leave float32's range" % what)
         self.points.append(np.array([pw.min(axis=0), pw.max(axis=0)]))
 
-    def write_ply(self, P, F, N, UV) -> str:
+    def write_ply(self, P, F, N, UV, C=None) -> str:
         import mitsuba as mi
 
         h = hashlib.sha256()
-        for a in (P, F, N, UV):
+        for a in (P, F, N, UV, C):
             h.update(b"-" if a is None else np.ascontiguousarray(a).tobytes())
         path = os.path.join(self.cache, "mesh_%s.ply" % h.hexdigest()[:24])
         if not os.path.isfile(path):
@@ -547,6 +587,8 @@ class _Importer:
             if UV is not None:
                 params["vertex_texcoords"] = UV.ravel()
             params.update()
+            if C is not None:       # read back as the mesh attribute "vertex_color"
+                m.add_attribute("vertex_color", 3, np.ascontiguousarray(C, np.float32).ravel())
             tmp = path + ".%d.tmp" % os.getpid()
             m.write_ply(tmp)
             os.replace(tmp, path)
@@ -610,12 +652,13 @@ class _Importer:
         self.material_uv[index] = sets[0] if sets else 0
         self.material_textured[index] = bool(infos)
         alpha_mode = m.alphaMode or "OPAQUE"
-        if alpha_mode != "OPAQUE":
-            self.warn("alphaMode %s (transparency) is not supported: rendered opaque"
-                      % alpha_mode)
+        if alpha_mode not in ("OPAQUE", "MASK", "BLEND"):
+            self.r.fail("materials[%d].alphaMode = %r; allowed: OPAQUE, MASK, BLEND"
+                        % (index, alpha_mode))
 
         bsdf = {"type": "pbr"}
         factor = list(pmr.baseColorFactor) if pmr and pmr.baseColorFactor else [1, 1, 1, 1]
+        factor = (factor + [1.0] * 4)[:4]
         metallic = float(pmr.metallicFactor) if pmr and pmr.metallicFactor is not None else 1.0
         rough = float(pmr.roughnessFactor) if pmr and pmr.roughnessFactor is not None else 1.0
         fc = np.asarray(factor[:3], dtype=np.float64)
@@ -646,19 +689,68 @@ class _Importer:
         elif emissive:
             bsdf["emissive"] = _rgb(ef)
         if m.normalTexture is not None:
-            if emissive:
-                self.warn("%s: a normal map on an emissive material: Mitsuba's normalmap "
-                          "hides pbr's attributes, so path_ref does not see the emission"
-                          % name)
             sc = float(m.normalTexture.scale if m.normalTexture.scale is not None else 1.0)
             bsdf = {"type": "normalmap", "bsdf": bsdf,
                     "normalmap": self.texture(m.normalTexture, name,
                                               lambda a: scaled_normal_texels(a[..., :3], sc))}
         if m.doubleSided:
             bsdf = {"type": "twosided", "bsdf": bsdf}
+        if alpha_mode != "OPAQUE":
+            bsdf = {"type": "mask", "bsdf": bsdf,
+                    "opacity": self.opacity(m, pmr, float(factor[3]), alpha_mode, name)}
         bsdf["id"] = mat_id
         self.bsdfs[mat_id] = bsdf
         return mat_id
+
+    def opacity(self, m, pmr, alpha_factor, mode, name):
+        """The ``mask`` opacity of alphaMode MASK (1 where alpha >=
+        alphaCutoff, else 0; Sec. 3.9.5) or BLEND (alpha), alpha =
+        baseColorFactor.a x baseColorTexture.a."""
+        cutoff = float(m.alphaCutoff if m.alphaCutoff is not None else 0.5)
+
+        def rule(alpha):
+            return (alpha >= cutoff).astype(np.float32) if mode == "MASK" else alpha
+        tex = getattr(pmr, "baseColorTexture", None) if pmr is not None else None
+        if tex is not None:
+            return self.texture(tex, name, lambda a: rule(
+                alpha_factor * (a[..., 3:4] if a.shape[-1] == 4 else np.ones_like(a[..., :1]))))
+        return float(rule(np.float32(alpha_factor)))
+
+    def material_has_normal_map(self, index) -> bool:
+        return index is not None and 0 <= int(index) < len(self.g.materials or []) and \
+            self.r.item("materials", index).normalTexture is not None
+
+    def vertex_coloured(self, index, mat_id, C):
+        """(material id, RGB per vertex) for a primitive with COLOR_0: a copy
+        of the material whose ``base_color`` is the mesh attribute
+        ``vertex_color`` (COLOR_0 x baseColorFactor, baked per vertex; glTF
+        Sec. 3.7.2.1: COLOR_0 multiplies the base colour).  Under a base
+        colour texture the colours are dropped, with a warning (Mitsuba has
+        no product texture)."""
+        rgb = C[:, :3] if C.shape[1] >= 3 else np.repeat(C[:, :1], 3, axis=1)
+        if index is None:
+            factor = np.ones(3)
+        else:
+            m = self.r.item("materials", index)
+            pmr = m.pbrMetallicRoughness
+            if pmr is not None and pmr.baseColorTexture is not None:
+                self.warn("COLOR_0 under a base colour texture is not rendered (the "
+                          "texture is)")
+                return mat_id, None
+            factor = np.asarray((list(pmr.baseColorFactor) if pmr and pmr.baseColorFactor
+                                 else [1, 1, 1])[:3], dtype=np.float64)
+        vc_id = mat_id + "_vertex_color"
+        if vc_id not in self.bsdfs:
+            bsdf = copy.deepcopy(self.bsdfs[mat_id])
+            bsdf["id"] = vc_id
+            inner = bsdf
+            while inner["type"] != "pbr":
+                inner = inner["bsdf"]
+            inner["base_color"] = {"type": "mesh_attribute", "name": "vertex_color"}
+            self.bsdfs[vc_id] = bsdf
+            if index is not None:
+                self.materials[vc_id] = int(index)
+        return vc_id, (rgb * factor).astype(np.float32)
 
     # -- lights (KHR_lights_punctual) ------------------------------------------
     def light(self, index, world):
@@ -778,7 +870,7 @@ class _Importer:
         integ = self.integrator
         if isinstance(integ, str):
             integ = {"type": integ}
-            if self.max_depth is not None:
+            if self.max_depth is not None and integ["type"] in MAX_DEPTH_INTEGRATORS:
                 integ["max_depth"] = int(self.max_depth)
         scene["integrator"] = integ
         scene["sensor"] = self.sensor()
@@ -792,9 +884,9 @@ class _Importer:
             env = None
             if not self.lights:
                 import scenes
-                self.warn("no KHR_lights_punctual light: lit by the project's sky "
-                          "(scenes/sky.exr)")
-                env = {"type": "envmap", "filename": scenes.SKY_EXR}
+                self.warn("no KHR_lights_punctual light: lit by the neutral studio "
+                          "environment (scenes/studio.exr)")
+                env = {"type": "envmap", "filename": scenes.STUDIO_EXR}
         elif isinstance(env, str):
             env = {"type": "envmap", "filename": env}
         if env is not None:
@@ -879,7 +971,7 @@ def scaled_normal_texels(rgb: np.ndarray, scale: float) -> np.ndarray:
 
 def import_gltf(path, camera=None, resolution=None, spp: int = 64,
                 max_depth: Optional[int] = 8, integrator="path_ref", environment="auto",
-                cache_dir: Optional[str] = None, luminous_efficacy: float = LUMINOUS_EFFICACY,
+                cache_dir: Optional[str] = None, luminous_efficacy: float = 1.0,
                 warn: bool = True) -> GltfImport:
     """Import the glTF 2.0 file ``path``; see :func:`load_gltf` for the
     arguments.  Returns a :class:`GltfImport` (scene dict, warnings, the
@@ -908,7 +1000,7 @@ def import_gltf(path, camera=None, resolution=None, spp: int = 64,
 def load_gltf(path, camera=None, resolution=None, spp: int = 64,
               max_depth: Optional[int] = 8, integrator="path_ref", environment="auto",
               cache_dir: Optional[str] = None,
-              luminous_efficacy: float = LUMINOUS_EFFICACY) -> dict:
+              luminous_efficacy: float = 1.0) -> dict:
     """A Mitsuba scene dict (for ``mi.load_dict``) of the glTF 2.0 file
     ``path`` (``.gltf`` with its buffers and images, or ``.glb``).
 
@@ -917,12 +1009,14 @@ def load_gltf(path, camera=None, resolution=None, spp: int = 64,
     - ``resolution`` (W, H): the film (default: height
       :data:`DEFAULT_HEIGHT`, width from the camera's aspect ratio);
     - ``spp``, ``max_depth`` and ``integrator`` (a plugin name or a dict:
-      default ``path_ref``, max_depth 8);
-    - ``environment``: ``"auto"`` (the project's sky when the asset has no
-      punctual light), None, an EXR path or an emitter dict;
+      default ``path_ref``; max_depth 8, given to the path tracers of
+      :data:`MAX_DEPTH_INTEGRATORS` only);
+    - ``environment``: ``"auto"`` (the studio environment when the asset
+      has no punctual light), None, an EXR/HDR path or an emitter dict;
     - ``cache_dir``: where meshes (PLY) and textures (linear EXR) are
       written, content-addressed (default ``~/.cache/shading/gltf``);
-    - ``luminous_efficacy``: lm/W dividing the photometric values (683).
+    - ``luminous_efficacy``: lm/W dividing the photometric values (default
+      1: the viewers' convention, module docstring; 683: W).
 
     Materials are top-level BSDFs with ids ``material_<i>`` (glTF material
     index i), so their ``mi.traverse`` keys read e.g.
@@ -939,7 +1033,7 @@ _WRITE_BACK = re.compile(r"^(material_\d+)\.(?:.*\.)?(base_color|metallic|roughn
                          r"\.value$")
 
 
-def write_fitted(path, values, out_path, luminous_efficacy: float = LUMINOUS_EFFICACY) -> str:
+def write_fitted(path, values, out_path, luminous_efficacy: float = 1.0) -> str:
     """Write fitted ``values`` (``{mi.traverse key: value}``, e.g.
     :attr:`shading.tools.fit.FitResult.values` or the ``params.json`` of
     ``python -m shading fit``) back into a copy of the glTF file ``path``
@@ -948,7 +1042,7 @@ def write_fitted(path, values, out_path, luminous_efficacy: float = LUMINOUS_EFF
     Keys ``material_<i>[...].base_color.value`` set ``baseColorFactor``
     (RGB, linear as in glTF; alpha kept), ``metallic`` / ``roughness`` set
     ``metallicFactor`` / ``roughnessFactor``, ``emissive`` sets
-    ``emissiveFactor`` x 683 (with ``KHR_materials_emissive_strength`` when
+    ``emissiveFactor`` x ``luminous_efficacy`` (with ``KHR_materials_emissive_strength`` when
     above 1).  A textured channel (its key ends in ``.data``) or any other
     key is a one-line :class:`GltfError`.  Returns ``out_path``."""
     import pygltflib

@@ -733,3 +733,98 @@ def test_spot_without_cone_angles_has_the_specs_defaults(tmp_path, cache):
     spot = [v for v in d.values() if isinstance(v, dict) and v.get("type") == "spot_light"]
     assert len(spot) == 1
     assert spot[0]["outer_angle"] == pytest.approx(45.0) and spot[0]["inner_angle"] == 0.0
+
+
+# ---------------------------------------------------------------------------
+# Vertex colours, alpha, integrators (issue 23)
+# ---------------------------------------------------------------------------
+
+def _top_down(b, fov=0.9):
+    """A camera 2 m above the origin looking down (-y), +z toward the image
+    bottom."""
+    return b.add_node(camera=b.add_perspective(fov, aspect=1.0), translation=(0, 2, 0),
+                      rotation=quat_axis_angle((1, 0, 0), -90))
+
+
+def test_vertex_colours_multiply_the_base_colour(tmp_path, cache):
+    """glTF 2.0 Sec. 3.7.2.1: COLOR_0 multiplies the base colour: at every
+    hit the material's base colour is COLOR_0 x baseColorFactor (a per-vertex
+    colour, here with a gradient along x, linearly interpolated)."""
+    import drjit as dr
+    import mitsuba as mi
+    b = GltfBuilder()
+    P, N, UV, F = quad(1.0)
+    colour = np.array([[0.9, 0.3, 0.1, 1.0], [0.1, 0.3, 0.9, 1.0],
+                       [0.1, 0.3, 0.9, 1.0], [0.9, 0.3, 0.1, 1.0]])   # x = -h red, x = +h blue
+    mat = b.add_material((0.5, 1.0, 1.0, 1.0), 0.0, 1.0)
+    mesh = b.add_mesh(P, F, N, UV, mat, extra_attributes={"COLOR_0": (colour, "VEC4")})
+    path = b.save(str(tmp_path / "vc.glb"), [b.add_node(mesh=mesh), _top_down(b)])
+    d = gltf.load_gltf(path, resolution=(8, 8), cache_dir=cache, environment=None)
+    assert d["shape_0"]["bsdf"]["id"] == "material_0_vertex_color"
+    scene = mi.load_dict(d)
+    xs = np.array([-0.4, 0.0, 0.3])
+    ray = mi.Ray3f(mi.Point3f(xs, 1.0, 0.1), mi.Vector3f(0, -1, 0))
+    si = scene.ray_intersect(ray)
+    got = np.array(si.bsdf().eval_attribute_3("base_color", si))
+    t = (xs + 0.5)                                        # 0 at x = -h, 1 at x = +h
+    expect = np.array([0.5, 1.0, 1.0])[:, None] * (
+        np.array([0.9, 0.3, 0.1])[:, None] * (1 - t) + np.array([0.1, 0.3, 0.9])[:, None] * t)
+    np.testing.assert_allclose(got, expect, rtol=1e-5, atol=1e-6)
+    assert bool(dr.all(si.is_valid()))
+
+
+@pytest.mark.parametrize("integrator", ["path_ref", "deferred"])
+def test_alpha_mask_cuts_out_and_blend_lets_through(tmp_path, cache, integrator):
+    """alphaMode MASK (cutoff 0.5) over a texture whose alpha is 0.2 on the
+    left half and 0.9 on the right: the left half shows what is behind (the
+    black void), the right half the lit quad; BLEND at a constant alpha 0.5
+    lets half of the light of the quad reach the camera (stochastic
+    transparency, 256 spp)."""
+    b = GltfBuilder()
+    tex = np.ones((1, 2, 4))
+    tex[0, 0, 3], tex[0, 1, 3] = 0.2, 0.9
+    t = b.add_texture(tex, mag=NEAREST)
+    mask = b.add_material((1, 1, 1, 1), 0.0, 1.0, base_color_texture=t, alpha_mode="MASK")
+    P, N, UV, F = quad(4.0)
+    sun = b.add_node(light=b.add_light("directional", 2.0), rotation=quat_look((0, -1, 0)))
+    path = b.save(str(tmp_path / "mask.glb"), [b.add_node(mesh=b.add_mesh(P, F, N, UV, mask)),
+                                              _top_down(b), sun])
+    d = gltf.load_gltf(path, resolution=(16, 16), cache_dir=cache, integrator=integrator,
+                       spp=16)
+    assert d["material_0"]["type"] == "mask"
+    img = _render(d, spp=16)
+    left, right = img[:, :7].mean(), img[:, 9:].mean()
+    # (the film's reconstruction filter leaks a little across the middle)
+    assert left < 1e-3 * right and right > 0.05, (left, right)
+
+    b2 = GltfBuilder()
+    blend = b2.add_material((1, 1, 1, 0.5), 0.0, 1.0, alpha_mode="BLEND")
+    opaque = b2.add_material((1, 1, 1, 1.0), 0.0, 1.0)
+    sun2 = b2.add_node(light=b2.add_light("directional", 2.0), rotation=quat_look((0, -1, 0)))
+    paths = []
+    for name, m in (("blend", blend), ("opaque", opaque)):
+        paths.append(b2.save(str(tmp_path / (name + ".glb")),
+                             [b2.add_node(mesh=b2.add_mesh(P, F, N, UV, m)), _top_down(b2), sun2]))
+    half = _render(gltf.load_gltf(paths[0], resolution=(8, 8), cache_dir=cache,
+                                  integrator=integrator, spp=256), spp=256).mean()
+    full = _render(gltf.load_gltf(paths[1], resolution=(8, 8), cache_dir=cache,
+                                  integrator=integrator, spp=256), spp=256).mean()
+    # 256 binary draws per pixel, 64 pixels: the mean's standard error is
+    # 0.5 / sqrt(16384) = 0.4 % of the full value
+    assert half / full == pytest.approx(0.5, abs=0.02), (half, full)
+
+
+def test_every_integrator_loads(tmp_path, cache):
+    """load_gltf(integrator=...) passes max_depth only to the path tracers."""
+    import mitsuba as mi
+    b = GltfBuilder()
+    P, N, UV, F = quad(1.0)
+    path = b.save(str(tmp_path / "q.glb"), [b.add_node(mesh=b.add_mesh(P, F, N, UV,
+                                                                        b.add_material())),
+                                            _top_down(b)])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", gltf.GltfWarning)
+        for name in ("deferred", "path_ref", "path", "direct", "ambient_occlusion"):
+            d = gltf.load_gltf(path, resolution=(4, 4), cache_dir=cache, integrator=name)
+            assert ("max_depth" in d["integrator"]) == (name in gltf.MAX_DEPTH_INTEGRATORS)
+            mi.load_dict(d)

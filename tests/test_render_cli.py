@@ -99,8 +99,9 @@ def test_default_scene_cli_writes_exr_and_png(tmp_path):
     assert np.all(np.isfinite(rgb)) and rgb.mean() > 0
     png = imageio.read_png(str(tmp_path / "out.png"))
     assert png.shape[:2] == (12, 20)
-    # The preview is the clipped sRGB encoding of the EXR, to 8-bit rounding.
-    assert np.abs(png[..., :3] - imageio.tonemap(rgb)).max() <= 0.5 / 255 + 1e-6
+    # The preview is the Khronos PBR Neutral sRGB encoding of the EXR (the
+    # default tone mapper), to 8-bit rounding.
+    assert np.abs(png[..., :3] - imageio.tonemap(rgb, 0.0, "neutral")).max() <= 0.5 / 255 + 1e-6
     assert "spp" in r.stdout and "samples/s" in r.stdout
 
 
@@ -336,3 +337,60 @@ def test_parse_resolution():
     for bad in ("", "0", "3x", "ax4", "4x0"):
         with pytest.raises(cli.UserError):
             render_cmd.parse_resolution(bad)
+
+
+# ---------------------------------------------------------------------------
+# Tone mappers (shading/tools/tonemap.py), against their published forms
+# ---------------------------------------------------------------------------
+
+def test_tonemappers_against_their_definitions():
+    """Khronos PBR Neutral (2024): identity (after the flare offset, 0.04
+    above a channel minimum of 0.08) up to a peak of 0.76; a grey of 1.0
+    maps to 1 - 0.24^2 / (0.96 + 0.24 - 0.76) = 0.86909 with no
+    desaturation (grey stays grey); monotone, below 1.  Narkowicz 2015:
+    f(0.6 x) with f(x) = x (2.51 x + 0.03) / (x (2.43 x + 0.59) + 0.14):
+    f(0.6) = 0.6038 / 1.368 ... at x = 1.  'none' clips."""
+    from shading.tools import tonemap as tm
+    c = np.array([[0.5, 0.3, 0.2], [0.05, 0.05, 0.05]])
+    x = c.min(axis=1, keepdims=True)
+    offset = np.where(x < 0.08, x - 6.25 * x * x, 0.04)
+    np.testing.assert_allclose(tm.neutral(c), c - offset, atol=1e-12)
+    grey = tm.neutral(np.array([1.0, 1.0, 1.0]))
+    np.testing.assert_allclose(grey, 1 - 0.24 ** 2 / (0.96 + 0.24 - 0.76), rtol=1e-12)
+    # pure red 4: no offset, peak p = 4 -> p' = 1 - 0.0576 / 3.48 = 0.98345,
+    # g = 1 - 1 / (0.15 (p - p') + 1) = 0.31152: (p', p' g, p' g)
+    np.testing.assert_allclose(tm.neutral(np.array([4.0, 0.0, 0.0])),
+                               [0.98345, 0.30637, 0.30637], atol=2e-5)
+    ramp = np.linspace(0, 50, 2001)[:, None] * np.array([1.0, 0.6, 0.3])
+    out = tm.neutral(ramp)
+    assert np.all(np.diff(out[:, 0]) >= -1e-12) and out.max() <= 1.0
+    y = 0.6 * 1.0
+    expect = y * (2.51 * y + 0.03) / (y * (2.43 * y + 0.59) + 0.14)
+    np.testing.assert_allclose(tm.aces(np.array([1.0, 0.0, 1.0])), [expect, 0.0, expect], rtol=1e-12)
+    np.testing.assert_allclose(tm.clip(np.array([-1.0, 0.5, 3.0])), [0.0, 0.5, 1.0])
+    # exposure first, non-finite black, unknown names one line
+    np.testing.assert_allclose(tm.apply(np.array([0.25, 0.25, 0.25]), 1.0, "none"), 0.5)
+    assert np.all(tm.apply(np.array([np.nan, np.inf, -np.inf]), 0.0, "neutral") == 0.0)
+    with pytest.raises(ValueError, match="allowed: neutral, aces, none"):
+        tm.apply(c, 0.0, "agx")
+
+
+def test_render_integrator_set_tonemap_and_exposure(tmp_path):
+    """--integrator / --set choose the integrator of any scene; --exposure
+    and --tonemap change the PNG only (the EXR is the same linear image)."""
+    from shading.tools import tonemap as tm
+    out1, out2 = tmp_path / "a.exr", tmp_path / "b.exr"
+    common = ["cornell_pbr", "-r", "12", "--spp", "2", "--no-progress", "--integrator", "path_ref",
+              "--set", "max_depth=2"]
+    r1 = _cli(*common, "-o", str(out1), cwd=tmp_path)
+    r2 = _cli(*common, "-o", str(out2), "--exposure", "1.5", "--tonemap", "aces", cwd=tmp_path)
+    assert r1.returncode == 0 and r2.returncode == 0, r1.stderr + r2.stderr
+    a, b = imageio.read_rgb(str(out1)), imageio.read_rgb(str(out2))
+    np.testing.assert_array_equal(a, b)
+    png = imageio.read_png(str(out2.with_suffix(".png")))
+    expect = imageio.srgb_oetf(tm.apply(b[..., :3], 1.5, "aces"))
+    assert np.abs(png[..., :3] - expect).max() <= 0.5 / 255 + 1e-6
+    bad = _cli("cornell_pbr", "--integrator", "path_ref", "--set", "max_depth",
+               "-r", "8", "--spp", "1", cwd=tmp_path)
+    assert bad.returncode == 2 and "expected key=value" in bad.stderr
+    assert len(bad.stderr.strip().splitlines()) == 1

@@ -54,12 +54,13 @@ def srgb_eotf(encoded: np.ndarray) -> np.ndarray:
     return np.where(v <= SRGB_ENCODED_CUTOFF, v / SRGB_LINEAR_SLOPE, power)
 
 
-def tonemap(rgb: np.ndarray, exposure: float = 0.0) -> np.ndarray:
+def tonemap(rgb: np.ndarray, exposure: float = 0.0, operator: str = "none") -> np.ndarray:
     """Linear RGB to a displayable sRGB float image in [0, 1]: scale by
-    2^exposure, clip, sRGB OETF.  Non-finite values display as black."""
-    x = np.asarray(rgb, dtype=np.float64) * (2.0 ** exposure)
-    x = np.where(np.isfinite(x), x, 0.0)
-    return srgb_oetf(x)
+    2^exposure, the tone mapper ``operator`` (:mod:`shading.tools.tonemap`:
+    'neutral', 'aces', or 'none', a clip), sRGB OETF.  Non-finite values
+    display as black."""
+    from shading.tools import tonemap as tm
+    return srgb_oetf(tm.apply(rgb, exposure, operator))
 
 
 def to_numpy(image) -> np.ndarray:
@@ -153,10 +154,11 @@ def read_rgb(path: str) -> np.ndarray:
 # PNG
 # ---------------------------------------------------------------------------
 
-def write_png(path: str, rgb: np.ndarray, exposure: float = 0.0) -> None:
-    """Write an 8-bit sRGB PNG preview of a linear RGB image (clip + sRGB
-    OETF, see :func:`tonemap`).  Only the first three channels are used; a
-    one-channel image is written as grey."""
+def write_png(path: str, rgb: np.ndarray, exposure: float = 0.0,
+              operator: str = "none") -> None:
+    """Write an 8-bit sRGB PNG preview of a linear RGB image (exposure, tone
+    mapper ``operator``, sRGB OETF: :func:`tonemap`).  Only the first three
+    channels are used; a one-channel image is written as grey."""
     import mitsuba as mi
 
     img = to_numpy(rgb)
@@ -164,7 +166,7 @@ def write_png(path: str, rgb: np.ndarray, exposure: float = 0.0) -> None:
         img = img[:, :, None]
     if img.shape[2] == 1:
         img = np.repeat(img, 3, axis=2)
-    encoded = np.round(tonemap(img[:, :, :3], exposure) * 255.0).astype(np.uint8)
+    encoded = np.round(tonemap(img[:, :, :3], exposure, operator) * 255.0).astype(np.uint8)
     directory = os.path.dirname(os.path.abspath(path))
     os.makedirs(directory, exist_ok=True)
     bitmap = mi.Bitmap(np.ascontiguousarray(encoded), pixel_format=mi.Bitmap.PixelFormat.RGB)

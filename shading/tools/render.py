@@ -63,7 +63,15 @@ def scene_names() -> list:
 def one_line(exc: BaseException) -> str:
     """Mitsuba's reason as one line, without its [file.cpp:123] prefixes."""
     text = re.sub(r"\[[\w./-]+\.(?:cpp|h|py):\d+\]\s*", "", str(exc))
-    return " ".join(text.split()) or type(exc).__name__
+    text = " ".join(text.split())
+    # a Python plugin's exception arrives with its traceback: keep the
+    # node it failed at and the exception's own message
+    tb = text.find("Traceback (most recent call last):")
+    if tb >= 0:
+        last = re.findall(r"(?:\w+\.)*\w*(?:Error|Exception): (.*?)(?= File \"|$)", text[tb:])
+        head = text[:tb].rstrip(" :")
+        text = (head + ": " if head else "") + (last[-1] if last else "")
+    return text or type(exc).__name__
 
 
 def is_scene_file(spec) -> bool:
@@ -149,13 +157,17 @@ def _load_builder(name: str, resolution, spp, max_depth):
         raise SceneError("cannot load scene %r: %s" % (name, one_line(e))) from None
 
 
-def _load_file(path: str, resolution, spp, max_depth):
+def _load_file(path: str, resolution, spp, max_depth, environment=None):
     import mitsuba as mi
 
     if not os.path.isfile(path):
         raise SceneError("scene file not found: %s" % path)
     if is_gltf(path):
-        return _load_gltf(path, resolution, spp, max_depth)
+        return _load_gltf(path, resolution, spp, max_depth,
+                          "auto" if environment is None else environment)
+    if environment is not None:
+        raise SceneError("environment %s: only a glTF asset takes one (an XML scene "
+                         "declares its own emitters)" % environment)
     declared = xml_defaults(path)
     params = {}
     if resolution is not None and {"resx", "resy"} <= set(declared):
@@ -173,14 +185,14 @@ def _load_file(path: str, resolution, spp, max_depth):
         raise SceneError("cannot load scene %s: %s" % (path, one_line(e))) from None
 
 
-def _load_gltf(path: str, resolution, spp, max_depth):
+def _load_gltf(path: str, resolution, spp, max_depth, environment="auto"):
     """A glTF file through :func:`shading.tools.gltf.load_gltf` (its
     warnings name each unsupported feature; its errors become SceneError)."""
     import mitsuba as mi
 
     from shading.tools import gltf
 
-    kwargs = {"resolution": resolution}
+    kwargs = {"resolution": resolution, "environment": environment}
     if spp is not None:
         kwargs["spp"] = int(spp)
     if max_depth is not None:
@@ -196,7 +208,8 @@ def _load_gltf(path: str, resolution, spp, max_depth):
 
 
 def load_scene(spec=None, resolution: Optional[Tuple[int, int]] = None,
-               spp: Optional[int] = None, max_depth: Optional[int] = None):
+               spp: Optional[int] = None, max_depth: Optional[int] = None,
+               environment: Optional[str] = None):
     """An ``mi.Scene`` from ``spec``: None (``scenes.DEFAULT_SCENE``), a
     scene name (``scenes.all_names()``), an XML or glTF path, a ``mi.load_dict``
     dictionary or an ``mi.Scene`` (adjusted in place).
@@ -207,7 +220,8 @@ def load_scene(spec=None, resolution: Optional[Tuple[int, int]] = None,
     ``<default>`` parameters where it declares them, so that anything else
     the scene derives from them follows.  ``max_depth`` needs a scene that
     exposes it (a builder argument or a ``<default name="max_depth">``).
-    Raises :class:`SceneError` with one line."""
+    ``environment`` (an EXR/HDR path) lights a glTF asset instead of the
+    studio environment.  Raises :class:`SceneError` with one line."""
     import mitsuba as mi
 
     if resolution is not None:
@@ -217,6 +231,12 @@ def load_scene(spec=None, resolution: Optional[Tuple[int, int]] = None,
     if spec is None:
         spec = _scenes_module().DEFAULT_SCENE
     kind = scene_kind(spec)
+    if environment is not None:
+        if kind != "gltf":
+            raise SceneError("environment %s: only a glTF asset takes one (got %s)"
+                             % (environment, scene_label(spec)))
+        if not os.path.isfile(str(environment)):
+            raise SceneError("environment file not found: %s" % environment)
     if kind == "scene":
         if max_depth is not None:
             raise SceneError("max_depth %d cannot be applied to a loaded scene" % max_depth)
@@ -233,7 +253,7 @@ def load_scene(spec=None, resolution: Optional[Tuple[int, int]] = None,
         except Exception as e:
             raise SceneError("cannot load the scene dict: %s" % one_line(e)) from None
     elif kind in ("xml", "gltf"):
-        scene = _load_file(str(spec), resolution, spp, max_depth)
+        scene = _load_file(str(spec), resolution, spp, max_depth, environment)
     else:
         scene = _load_builder(spec, resolution, spp, max_depth)
     return set_film_and_sampler(scene, resolution, spp)
@@ -316,6 +336,36 @@ def pass_seed(seed: int, index: int) -> int:
 
     return int(np.random.SeedSequence([int(seed) & 0xFFFFFFFF, int(index)])
                .generate_state(1, dtype=np.uint32)[0])
+
+
+def parse_value(text: str):
+    """A ``--set`` value: an int, a float, true / false, or the string."""
+    low = text.strip().lower()
+    if low in ("true", "false"):
+        return low == "true"
+    for cast in (int, float):
+        try:
+            return cast(text)
+        except ValueError:
+            pass
+    return text
+
+
+def make_integrator(name: str, settings: Sequence[str] = ()):
+    """``mi.load_dict({"type": name, key: value ...})`` from ``--set
+    key=value`` items, with one-line errors naming the bad item."""
+    import mitsuba as mi
+
+    d = {"type": str(name)}
+    for item in settings:
+        key, eq, value = str(item).partition("=")
+        if not eq or not key.strip():
+            raise SceneError("--set %r: expected key=value" % item)
+        d[key.strip()] = parse_value(value)
+    try:
+        return mi.load_dict(d)
+    except Exception as e:
+        raise SceneError("integrator %s: %s" % (name, one_line(e))) from None
 
 
 def split_spp(spp: int, passes: int):

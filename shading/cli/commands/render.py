@@ -19,6 +19,8 @@ import re
 import sys
 import time
 
+import numpy as np
+
 from shading.cli import UserError
 from shading.tools import render as R
 
@@ -53,6 +55,20 @@ def add_arguments(parser):
     parser.add_argument("--passes", type=int, default=None,
                         help="number of passes (default: spp / %d, at least 1)"
                              % R.DEFAULT_PASS_SPP)
+    parser.add_argument("--integrator", default=None, metavar="NAME",
+                        help="render with this integrator plugin instead of the scene's "
+                             "(path_ref, deferred, path, ...)")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="an option of --integrator (repeatable), e.g. --set max_depth=2")
+    parser.add_argument("--environment", default=None, metavar="FILE",
+                        help="EXR/HDR environment lighting a glTF asset (default: the neutral "
+                             "studio, scenes/studio.exr, when the asset has no light)")
+    parser.add_argument("--exposure", type=float, default=0.0, metavar="EV",
+                        help="exposure of the PNG preview in stops: 2^EV x radiance (the EXR "
+                             "stays linear; default 0)")
+    parser.add_argument("--tonemap", default="neutral", metavar="NAME",
+                        help="tone mapper of the PNG preview: neutral (Khronos PBR Neutral, "
+                             "default), aces (Narkowicz 2015), none (a clip)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -72,11 +88,12 @@ def parse_resolution(text: str):
     return w, h
 
 
-def load_scene(spec=None, resolution=None, spp=None, max_depth=None):
+def load_scene(spec=None, resolution=None, spp=None, max_depth=None, environment=None):
     """:func:`shading.tools.render.load_scene` with its errors as
     :class:`UserError`; returns ``(scene, label)``."""
     try:
-        return R.load_scene(spec, resolution, spp, max_depth), R.scene_label(spec)
+        return (R.load_scene(spec, resolution, spp, max_depth, environment),
+                R.scene_label(spec))
     except R.SceneError as e:
         raise UserError(str(e)) from None
 
@@ -124,6 +141,15 @@ def run(args) -> int:
     if args.scene is not None and R.is_scene_file(args.scene) and not os.path.isfile(args.scene):
         raise UserError("scene file not found: %s" % args.scene)
 
+    from shading.tools import tonemap
+    try:
+        tonemap.check_name(args.tonemap)
+    except ValueError as e:
+        raise UserError("--" + str(e)) from None
+    if not np.isfinite(args.exposure):
+        raise UserError("--exposure %r: must be a finite number of stops" % args.exposure)
+    if args.set and not args.integrator:
+        raise UserError("--set needs --integrator NAME (the options are that integrator's)")
     if args.out is not None and not args.out.lower().endswith(".exr"):
         raise UserError("--out %r: the output must be an .exr file (the PNG preview is "
                         "written beside it)" % args.out)
@@ -133,9 +159,18 @@ def run(args) -> int:
     from shading.tools import imageio
 
     t0 = time.perf_counter()
-    scene, label = load_scene(args.scene, resolution, args.spp, args.max_depth)
+    scene, label = load_scene(args.scene, resolution, args.spp, args.max_depth, args.environment)
     load_time = time.perf_counter() - t0
-    integrator = R.aov_integrator(scene, aovs) if aovs else None
+    integrator = None
+    if args.integrator:
+        if aovs:
+            raise UserError("--integrator and --aov together are not supported yet")
+        try:
+            integrator = R.make_integrator(args.integrator, args.set)
+        except R.SceneError as e:
+            raise UserError(str(e)) from None
+    elif aovs:
+        integrator = R.aov_integrator(scene, aovs)
     film = scene.sensors()[0].film()
     width, height = (int(v) for v in film.crop_size())
 
@@ -158,7 +193,7 @@ def run(args) -> int:
                          % (label, result["spp"], args.seed, variant)}
     try:
         imageio.write_exr(out, image, names=names, header=header)
-        imageio.write_png(png, image[:, :, :3])
+        imageio.write_png(png, image[:, :, :3], args.exposure, args.tonemap)
     except OSError as e:
         raise UserError("cannot write %s: %s" % (out, e)) from None
 

@@ -298,3 +298,34 @@ def test_cli_target_size_and_nondifferentiable(cli_case):
              "--out", str(cli_case / "e3"))
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
     assert "not differentiable" in r.stderr and RO in r.stderr
+
+
+def test_cli_texture_goes_beside_params_json(cli_case):
+    """A fitted texture is an EXR beside params.json, which holds its file,
+    shape and statistics (never its texels); --resolution sets the film
+    (a target of another size is refused in one line)."""
+    from shading.tools import imageio
+    tmp = cli_case
+    tex = np.full((8, 8, 3), 0.5, dtype=np.float32)
+    imageio.write_exr(str(tmp / "albedo.exr"), tex)
+    xml = (tmp / "sphere.xml").read_text().replace(
+        '<rgb name="base_color" value="0.7,0.3,0.2"/>',
+        '<texture type="bitmap" name="base_color"><string name="filename" value="%s"/>'
+        '<boolean name="raw" value="true"/></texture>' % (tmp / "albedo.exr"))
+    (tmp / "textured.xml").write_text(xml)
+    key = "sphere.bsdf.base_color.data"
+    out = tmp / "tex_out"
+    r = _cli(str(tmp / "textured.xml"), "--target", str(tmp / "target.exr"), "--param", key,
+             "--iters", "3", "--spp", "2", "--lr", "0.05", "--no-progress", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    params = json.loads((out / "params.json").read_text())
+    entry = params[key]
+    assert entry["file"] == key + ".exr" and entry["shape"] == [8, 8, 3]
+    assert 0.0 <= entry["min"] <= entry["mean"] <= entry["max"] <= 1.0
+    fitted = imageio.read_rgb(str(out / entry["file"]))
+    assert fitted.shape == (8, 8, 3)
+    assert fitted.mean() == pytest.approx(entry["mean"], rel=1e-5)
+    assert (out / "params.json").stat().st_size < 1000
+    bad = _cli(str(tmp / "sphere.xml"), "--target", str(tmp / "target.exr"), "--param", RO,
+               "--iters", "1", "--resolution", "16", "--no-progress", "--out", str(tmp / "r"))
+    assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1, bad.stderr

@@ -623,3 +623,52 @@ def test_every_bench_method_maps_onto_its_part_and_unknown_knobs_are_errors():
     area = rec.PARTS["area"]
     with pytest.raises(rec.parts.KnobError, match="does not own deferred_area_mc's knob"):
         replace(area, keys=("area",)).option("deferred_area_mc", 16)
+
+
+# ---------------------------------------------------------------------------
+# Measuring where the asset is (issue 23)
+# ---------------------------------------------------------------------------
+
+def test_coverage_of_a_sphere_is_its_projected_area():
+    """An orthographic camera whose film spans 2 x 2 world units sees a
+    sphere of radius 0.6 as a disc: covered fraction pi 0.36 / 4 = 0.28274
+    (the stratified 16 x 16 rays per pixel err only on the rim's pixels)."""
+    import mitsuba as mi
+    from shading.tools.recommend.measuring import coverage
+    scene = mi.load_dict({
+        "type": "scene",
+        "sensor": {"type": "orthographic",
+                   "to_world": mi.ScalarTransform4f().look_at(origin=[0, 0, 5], target=[0, 0, 0],
+                                                              up=[0, 1, 0]),
+                   "film": {"type": "hdrfilm", "width": 32, "height": 32}},
+        "ball": {"type": "sphere", "radius": 0.6}})
+    cov = coverage(scene)
+    assert cov.shape == (32, 32)
+    assert cov.mean() == pytest.approx(np.pi * 0.36 / 4, rel=2e-3)
+    assert cov[16, 16] == 1.0 and cov[0, 0] == 0.0
+    # a scene filling the frame needs no weights
+    full = mi.load_dict({"type": "scene", "sensor": scene.sensors()[0],
+                         "wall": {"type": "rectangle", "to_world": mi.ScalarTransform4f().scale(10)}})
+    assert coverage(full) is None
+
+
+def test_weighted_errors_ignore_what_the_asset_does_not_cover():
+    """The same error on the asset and a different one on the background:
+    weighted by coverage, only the asset's counts; unweighted, both."""
+    from shading.tools.bench import metrics
+    from shading.tools.recommend.measuring import errors
+    ref = np.full((8, 8, 3), 0.5)
+    img = ref.copy()
+    img[:, :4] *= 1.1                       # the asset (left half): 10 % too bright
+    img[:, 4:] = 0.0                        # the background: black instead of 0.5
+    w = np.zeros((8, 8))
+    w[:, :4] = 1.0
+    e = errors(img, ref, w)
+    expect = (0.05 ** 2) / (0.25 + metrics.RELMSE_EPS)
+    assert e["relmse"] == pytest.approx(expect, rel=1e-9)
+    assert e["relmse_frame"] == pytest.approx((expect + 0.25 / (0.25 + metrics.RELMSE_EPS)) / 2,
+                                              rel=1e-9)
+    if metrics.flip_available():
+        assert e["flip"] < e["flip_frame"]
+    with pytest.raises(ValueError, match="weight 0"):
+        metrics.relmse(img, ref, weights=np.zeros((8, 8)))

@@ -3,7 +3,10 @@ with ``HELP`` (one line), ``add_arguments(parser)`` and ``run(args) -> int``;
 adding a command means adding a module.
 
 Errors a user can fix (a missing file, a malformed scene, a bad parameter)
-are printed as one line and exit with status 2; no traceback.
+are printed as one line and exit with status 2; no traceback.  Warnings
+(an unsupported glTF feature, a fallback) are printed once per message, as
+one line ``warning: <message>`` with no source path, whichever command and
+however often the scene is loaded (:func:`one_line_warnings`).
 """
 from __future__ import annotations
 
@@ -39,7 +42,37 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def one_line_warnings(stream=None):
+    """Show every warning as one line, ``warning: <message>``, once per
+    message text for the life of the process (a scene loaded five times by
+    recommend warns once).  Returns the previous ``warnings.showwarning``."""
+    import warnings
+    seen = set()
+    previous = warnings.showwarning
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        text = " ".join(str(message).split())
+        if text in seen:
+            return
+        seen.add(text)
+        print("warning: %s" % text, file=stream or file or sys.stderr)
+
+    warnings.showwarning = show
+    warnings.simplefilter("always", UserWarning)    # the dedup is ours, by text
+    return previous
+
+
 def main(argv=None) -> int:
+    import warnings
+    with warnings.catch_warnings():
+        previous = one_line_warnings()
+        try:
+            return _main(argv)
+        finally:
+            warnings.showwarning = previous
+
+
+def _main(argv=None) -> int:
     parser = build_parser()
     args, extra = parser.parse_known_args(argv)
     if extra and not getattr(args, "_accepts_extra", False):

@@ -1,12 +1,15 @@
 """``python -m shading fit SCENE --target view.exr --param KEY[=INIT] ...``:
 fit scene parameters to target images by gradient descent (:func:`shading.fit`).
 
-DIR (``--out``) receives ``params.json`` (final value of every fitted key),
+DIR (``--out``) receives ``params.json`` (final value of every fitted key of
+at most :data:`INLINE_MAX` values; a texture is written as ``<key>.exr``
+beside it, and params.json holds its file name, shape, min, max and mean),
 ``loss.csv`` (loss and, for parameters of at most
 :data:`shading.tools.fit.TRAJECTORY_MAX_ELEMENTS` values, each value per
 iteration), ``loss.png`` (loss and parameter trajectories), the final
 render of each sensor (``render.exr``, or ``render_<i>.exr`` for several
-sensors) and each fitted texture as ``<key>.exr``.
+sensors).  ``--resolution`` sets every sensor's film (the targets must
+match it).
 """
 from __future__ import annotations
 
@@ -28,6 +31,11 @@ DEFAULT_SPP = 16
 FINAL_SPP_FACTOR = 4
 
 
+#: Fitted values up to this many components are written into params.json;
+#: larger ones (textures) into files beside it.
+INLINE_MAX = 64
+
+
 def add_arguments(parser):
     parser.add_argument("scene", metavar="SCENE",
                         help="XML or glTF scene file, or scene name (as for 'render')")
@@ -45,6 +53,10 @@ def add_arguments(parser):
                              "(repeatable; default %g)" % DEFAULT_LR)
     parser.add_argument("--lr-decay", type=float, default=1.0,
                         help="final learning rate as a fraction of the first (default 1)")
+    parser.add_argument("--resolution", "-r", default=None, metavar="WxH",
+                        help="film size of every sensor, WxH or N (default: the scene's; a "
+                             "glTF asset without a camera: 256 px high); the targets must "
+                             "match it")
     parser.add_argument("--spp", type=int, default=DEFAULT_SPP,
                         help="samples per pixel per render (default %d)" % DEFAULT_SPP)
     parser.add_argument("--seed", type=int, default=0, help="base seed (default 0)")
@@ -108,7 +120,7 @@ def run(args):
     import shading
     from shading.tools import fit as F
     from shading.tools import imageio
-    from .render import load_scene
+    from .render import load_scene, parse_resolution
 
     if not args.target:
         raise UserError("give at least one --target image (one per sensor)")
@@ -121,7 +133,8 @@ def run(args):
     if "_ad_" not in variant:
         raise UserError("fitting needs a differentiable variant (*_ad_*), not %r" % variant)
 
-    scene, label = load_scene(args.scene, spp=args.spp)
+    scene, label = load_scene(args.scene, resolution=parse_resolution(args.resolution)
+                              if args.resolution else None, spp=args.spp)
     inits = parse_params(args.param)
     lr_default, lr_keys = parse_lr(args.lr)
     lr = {k: lr_keys.get(k, lr_default) for k in inits}
@@ -162,8 +175,27 @@ def write_outputs(out_dir: str, result) -> None:
     """params.json, loss.csv, loss.png and one EXR per fitted texture."""
     from shading.tools import imageio
 
+    params = {}
+    for k, v in result.values.items():
+        a = np.asarray(v, dtype=np.float64)
+        if a.size <= INLINE_MAX:
+            params[k] = float(a.ravel()[0]) if a.size == 1 else a.ravel().tolist()
+            continue
+        # a texture (or any large array) goes beside params.json, which holds
+        # its path, shape and statistics, never its texels
+        if a.ndim == 3:
+            name = "%s.exr" % k
+            imageio.write_exr(os.path.join(out_dir, name), a.astype(np.float32))
+        else:
+            name = "%s.npy" % k
+            np.save(os.path.join(out_dir, name), a.astype(np.float32))
+        finite = a[np.isfinite(a)]
+        params[k] = {"file": name, "shape": list(a.shape),
+                     "min": float(finite.min()) if finite.size else None,
+                     "max": float(finite.max()) if finite.size else None,
+                     "mean": float(finite.mean()) if finite.size else None}
     with open(os.path.join(out_dir, "params.json"), "w") as f:
-        json.dump({k: v for k, v in result.to_dict()["values"].items()}, f, indent=2)
+        json.dump(params, f, indent=2)
     # loss.csv: iteration, loss, then each recorded parameter component.
     columns = []
     for k, traj in result.trajectories.items():
@@ -175,8 +207,5 @@ def write_outputs(out_dir: str, result) -> None:
         for it, loss in enumerate(result.loss):
             w.writerow([it, "%.8g" % loss] + ["%.8g" % np.asarray(
                 result.trajectories[k][it]).ravel()[c] for k, c, _ in columns])
-    for k, v in result.values.items():
-        if np.asarray(v).ndim == 3:
-            imageio.write_exr(os.path.join(out_dir, "%s.exr" % k), v)
     from shading.tools.plots import plot_fit
     plot_fit(result, os.path.join(out_dir, "loss.png"))

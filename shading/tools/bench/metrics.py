@@ -40,17 +40,36 @@ RELMSE_EPS = 1e-2
 _SRGB_CUTOFF, _SRGB_SLOPE, _SRGB_A, _SRGB_GAMMA = 0.0031308, 12.92, 0.055, 2.4
 
 
-def relmse(image: np.ndarray, reference: np.ndarray, eps: float = RELMSE_EPS) -> float:
+def _weighted_mean(per_pixel: np.ndarray, weights) -> float:
+    """The mean of a per-pixel (H, W[, C]) map, weighted per pixel by
+    ``weights`` (H, W; None: unweighted)."""
+    if weights is None:
+        return float(np.mean(per_pixel))
+    w = np.asarray(weights, dtype=np.float64)
+    if per_pixel.ndim == 3:
+        per_pixel = per_pixel.mean(axis=2)
+    if w.shape != per_pixel.shape:
+        raise ValueError("weights %s do not match the image %s" % (w.shape, per_pixel.shape))
+    total = w.sum()
+    if not total > 0:
+        raise ValueError("weights: every pixel has weight 0")
+    return float((per_pixel * w).sum() / total)
+
+
+def relmse(image: np.ndarray, reference: np.ndarray, eps: float = RELMSE_EPS,
+           weights=None) -> float:
     """Relative mean squared error of ``image`` against ``reference``
-    (same shape, linear radiance).  Non-finite pixels count as infinitely
-    wrong (the result is inf), so a NaN never hides in an average."""
+    (same shape, linear radiance), over the pixels weighted by ``weights``
+    (H, W; e.g. the scene's coverage; None: the whole frame).  Non-finite
+    pixels count as infinitely wrong (the result is inf), so a NaN never
+    hides in an average."""
     x = np.asarray(image, dtype=np.float64)
     r = np.asarray(reference, dtype=np.float64)
     if x.shape != r.shape:
         raise ValueError("image %s and reference %s differ in shape" % (x.shape, r.shape))
     if not np.all(np.isfinite(x)):
         return float("inf")
-    return float(np.mean((x - r) ** 2 / (r * r + eps)))
+    return _weighted_mean((x - r) ** 2 / (r * r + eps), weights)
 
 
 def to_ldr_srgb(image: np.ndarray) -> np.ndarray:
@@ -80,18 +99,21 @@ def flip_available() -> bool:
     return True
 
 
-def flip(image: np.ndarray, reference: np.ndarray) -> float:
+def flip(image: np.ndarray, reference: np.ndarray, weights=None) -> float:
     """Mean LDR-FLIP error (0 = identical, 1 = maximal) of the tone-mapped
-    images; NaN when the ``flip-evaluator`` package is not installed."""
+    images, over the pixels weighted by ``weights`` (H, W; None: the whole
+    frame); NaN when the ``flip-evaluator`` package is not installed."""
     try:
         import flip_evaluator as fl
     except ImportError:
         return float("nan")
     ref = np.ascontiguousarray(to_ldr_srgb(_rgb(reference)))
     test = np.ascontiguousarray(to_ldr_srgb(_rgb(image)))
-    _, mean, _ = fl.evaluate(ref, test, "LDR", inputsRGB=True, applyMagma=False,
-                             computeMeanError=True)
-    return float(mean)
+    error_map, mean, _ = fl.evaluate(ref, test, "LDR", inputsRGB=True, applyMagma=False,
+                                     computeMeanError=True)
+    if weights is None:
+        return float(mean)
+    return _weighted_mean(np.asarray(error_map, dtype=np.float64).reshape(ref.shape[:2]), weights)
 
 
 def pareto_front(points):

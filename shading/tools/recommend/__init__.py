@@ -80,7 +80,7 @@ import numpy as np
 from .. import render
 from ..bench import metrics
 from . import search as _search
-from .measuring import CANDIDATE_SEED, _render, measure, render_candidate  # noqa: F401
+from .measuring import CANDIDATE_SEED, _render, coverage, measure, render_candidate  # noqa: F401
 from .notes import NOTE_MIN_CHANGE, masked_error, material_masks, material_notes  # noqa: F401
 from .parts import (BUILTIN_FRONTS, PARTS, Part, _deferred_label,  # noqa: F401
                     _deferred_settings, pareto_front, part_fronts, read_bench)
@@ -185,12 +185,14 @@ def recommend(scene=None, flip: Optional[float] = None, relmse: Optional[float] 
     interrupted = False
     try:
         ref_scene = source.load(ms_ref) if ms_ref is not None else base
+        weights = coverage(ref_scene)       # None: the scene fills the frame
         reference, ref_info = load_reference(
             source, ref_scene, ref_integ, int(ref_spp), ms_ref, cache, tick=bar.update,
             noise_target={metric: REF_NOISE_FRACTION * float(tol)},
-            max_ref_spp=max_ref_spp if max_ref_spp is not None else MAX_REF_SPP)
+            max_ref_spp=max_ref_spp if max_ref_spp is not None else MAX_REF_SPP,
+            weights=weights)
         S = Search(source, reference, metric, float(tol), time_budget, int(repeats), bar,
-                   has["max_depth"])
+                   has["max_depth"], weights)
         S.scenes[(None if ms_ref is None else frozenset(ms_ref), None)] = ref_scene
         try:
             # path_ref first: the fastest of its candidates within tolerance
@@ -214,7 +216,8 @@ def recommend(scene=None, flip: Optional[float] = None, relmse: Optional[float] 
 
     def public(c):
         d = {k: c[k] for k in ("label", "integrator", "spp", "multiscatter", "time_s",
-                               "first_s", "precompute_s", "flip", "relmse", "meets", "seed")}
+                               "first_s", "precompute_s", "flip", "relmse", "flip_frame",
+                               "relmse_frame", "meets", "seed")}
         if c.get("sss_method"):
             d["sss_method"] = c["sss_method"]
         if c.get("error"):
@@ -235,6 +238,9 @@ def recommend(scene=None, flip: Optional[float] = None, relmse: Optional[float] 
         "time_s": chosen["time_s"] if ok else None,
         "flip": chosen["flip"] if ok else None,
         "relmse": chosen["relmse"] if ok else None,
+        "flip_frame": chosen["flip_frame"] if ok else None,
+        "relmse_frame": chosen["relmse_frame"] if ok else None,
+        "coverage": 1.0 if weights is None else float(weights.mean()),
         "scene_changes": changes,
         "seed": chosen["seed"] if ok else None,
         "reference": ref_info,

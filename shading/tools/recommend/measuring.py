@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import statistics
 import time
+from typing import Optional
 
 import numpy as np
 
@@ -33,10 +34,44 @@ def render_candidate(scene, integrator_dict: dict, spp: int, seed: int = CANDIDA
     return _render(scene, mi.load_dict(dict(integrator_dict)), spp, seed)
 
 
+#: Camera rays per pixel side of :func:`coverage` (16 x 16 = 256 a pixel).
+COVERAGE_SIDE = 16
+#: Below this fraction of uncovered frame the coverage is not used (the
+#: frame is the asset: the weights would change nothing).
+COVERAGE_MIN_EMPTY = 1e-3
+
+
+def coverage(scene, side: int = COVERAGE_SIDE) -> Optional[np.ndarray]:
+    """Per pixel, the fraction of its area whose camera rays hit geometry
+    (``side`` x ``side`` stratified rays, the pixel's box): the weights
+    under which ``recommend`` measures an asset, so that an empty
+    background does not dilute the error.  None when the scene covers the
+    whole frame (to COVERAGE_MIN_EMPTY) or nothing of it."""
+    import drjit as dr
+    import mitsuba as mi
+    sensor = scene.sensors()[0]
+    w, h = (int(v) for v in sensor.film().crop_size())
+    n = side * side
+    idx = dr.arange(mi.UInt32, w * h * n)
+    pix, sub = idx // n, idx % n
+    px, py = pix % w, pix // w
+    sx, sy = sub % side, sub // side
+    pos = mi.Point2f((mi.Float(px) + (mi.Float(sx) + 0.5) / side) / w,
+                     (mi.Float(py) + (mi.Float(sy) + 0.5) / side) / h)
+    ray, _ = sensor.sample_ray(0.0, 0.5, pos, mi.Point2f(0.5))
+    hit = mi.Float(scene.ray_intersect_preliminary(ray).is_valid())
+    cov = np.array(dr.block_sum(hit, n), dtype=np.float64).reshape(h, w) / n
+    empty = 1.0 - cov.mean()
+    if empty < COVERAGE_MIN_EMPTY or cov.max() <= 0:
+        return None
+    return cov
+
+
 def measure(scene, integrator_dict: dict, spp: int, reference: np.ndarray,
-            repeats: int = 2, seed: int = CANDIDATE_SEED) -> dict:
-    """Errors of the image at ``seed`` and the median warm time of
-    ``repeats`` renders (seeds after ``seed``)."""
+            repeats: int = 2, seed: int = CANDIDATE_SEED, weights=None) -> dict:
+    """Errors of the image at ``seed`` (over the pixels weighted by
+    ``weights``, the coverage, and over the frame) and the median warm
+    time of ``repeats`` renders (seeds after ``seed``)."""
     import mitsuba as mi
     integ = mi.load_dict(dict(integrator_dict))
     t0 = time.perf_counter()
@@ -50,5 +85,15 @@ def measure(scene, integrator_dict: dict, spp: int, reference: np.ndarray,
     timings = getattr(integ, "timings", None)
     return {"time_s": statistics.median(times) if times else first, "first_s": first,
             "precompute_s": float(timings()["precompute"]) if callable(timings) else 0.0,
-            "flip": metrics.flip(img, reference), "relmse": metrics.relmse(img, reference),
-            "seed": int(seed), "image": img}
+            **errors(img, reference, weights), "seed": int(seed), "image": img}
+
+
+def errors(img, reference, weights=None) -> dict:
+    """flip and relmse over the covered pixels (``weights``; the frame when
+    None), and flip_frame / relmse_frame over the whole frame."""
+    frame = {"flip_frame": metrics.flip(img, reference),
+             "relmse_frame": metrics.relmse(img, reference)}
+    if weights is None:
+        return {"flip": frame["flip_frame"], "relmse": frame["relmse_frame"], **frame}
+    return {"flip": metrics.flip(img, reference, weights=weights),
+            "relmse": metrics.relmse(img, reference, weights=weights), **frame}

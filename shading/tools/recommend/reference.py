@@ -47,12 +47,14 @@ def default_cache_dir() -> str:
                         "shading", "recommend")
 
 
-def reference_noise(even: np.ndarray, odd: np.ndarray) -> dict:
+def reference_noise(even: np.ndarray, odd: np.ndarray, weights=None) -> dict:
     """FLIP and relMSE between the means of the reference's even and odd
     passes: two independent renders of half its samples each, whose
     difference is the reference's own noise (an upper estimate: each
-    half has twice the variance of the whole)."""
-    return {"flip": metrics.flip(even, odd), "relmse": metrics.relmse(even, odd)}
+    half has twice the variance of the whole); over the pixels weighted by
+    ``weights`` (the coverage; None: the frame)."""
+    return {"flip": metrics.flip(even, odd, weights=weights),
+            "relmse": metrics.relmse(even, odd, weights=weights)}
 
 
 def reference_key(content: str, resolution: Tuple[int, int], integrator_dict: dict, ms,
@@ -68,7 +70,7 @@ def reference_key(content: str, resolution: Tuple[int, int], integrator_dict: di
 
 def load_reference(source: SceneSource, scene, integrator_dict: dict, ref_spp: int, ms,
                    cache_dir, tick=lambda n: None, noise_target: Optional[dict] = None,
-                   max_ref_spp: Optional[int] = None):
+                   max_ref_spp: Optional[int] = None, weights=None):
     """The reference image (numpy) and how it was rendered.
 
     At least ``ref_spp`` samples in passes of :data:`REF_PASS_SPP`; while
@@ -102,7 +104,7 @@ def load_reference(source: SceneSource, scene, integrator_dict: dict, ref_spp: i
     def noisy():
         if noise_target is None or passes < 2:
             return passes < 2
-        n = reference_noise(sums[0] / -(-passes // 2), sums[1] / (passes // 2))
+        n = reference_noise(sums[0] / -(-passes // 2), sums[1] / (passes // 2), weights)
         return any(n[m] > v for m, v in noise_target.items())
 
     added = 0
@@ -125,7 +127,7 @@ def load_reference(source: SceneSource, scene, integrator_dict: dict, ref_spp: i
         np.savez(path, even=sums[0], odd=sums[1], passes=passes, render_s=render_s)
     n_even, n_odd = -(-passes // 2), passes // 2
     image = ((sums[0] + sums[1]) / passes).astype(np.float32)
-    noise = reference_noise(sums[0] / n_even, sums[1] / n_odd)
+    noise = reference_noise(sums[0] / n_even, sums[1] / n_odd, weights)
     info.update(spp=passes * REF_PASS_SPP, passes=passes, render_s=render_s,
                 cached=cached and not added, passes_added=added,
                 noise_flip=noise["flip"], noise_relmse=noise["relmse"],

@@ -30,12 +30,21 @@ def format_table(result: dict, top: int = 8) -> str:
                  % result["time_budget"], result["resolution"][0], result["resolution"][1],
                  ref["spp"], " cached" if ref.get("cached") else "",
                  ref.get("noise_flip") or math.nan, ref.get("noise_relmse") or math.nan)]
+    cov = result.get("coverage", 1.0)
+    if cov is not None and cov < 1.0:
+        lines.append("errors on the asset's own pixels (it covers %.0f %% of the frame); the "
+                     "whole frame's in brackets" % (100.0 * cov))
     lines.append("   %-70s %9s %8s %9s" % ("candidate", "time (s)", "flip", "relmse"))
     for i, c in enumerate(result["candidates"][:top]):
-        lines.append("%s %-70s %9.4f %8.4f %9.4g" % (
+        line = "%s %-70s %9.4f %8.4f %9.4g" % (
             "->" if i == 0 and result["integrator"] is not None else ("ok" if c["meets"] else "  "),
             c["label"][:70], c["time_s"], c["flip"] if c["flip"] is not None else math.nan,
-            c["relmse"] if c["relmse"] is not None else math.nan))
+            c["relmse"] if c["relmse"] is not None else math.nan)
+        if cov is not None and cov < 1.0:
+            line += "  [frame: flip %.4f, relmse %.4g]" % (
+                c.get("flip_frame") if c.get("flip_frame") is not None else math.nan,
+                c.get("relmse_frame") if c.get("relmse_frame") is not None else math.nan)
+        lines.append(line)
     lines.append("%d candidates rendered (the full combination count is %d)%s" % (
         result["rendered"], result["full_combinations"],
         "; interrupted: what was measured is kept" if result["interrupted"] else ""))

@@ -54,6 +54,8 @@ class Candidate:
     flip: float
     relmse: float
     seed: int
+    flip_frame: float = math.nan
+    relmse_frame: float = math.nan
     image: object = None
     error: Optional[str] = None
     meets: Optional[bool] = None
@@ -78,6 +80,9 @@ class Search:
     repeats: int
     bar: object
     max_depth: int
+    #: per-pixel coverage of the asset (measuring.coverage): the tolerance
+    #: applies on the pixels the scene covers; None: the whole frame
+    weights: Optional[np.ndarray] = None
     scenes: Dict[object, object] = field(default_factory=dict)
     candidates: List[Candidate] = field(default_factory=list)
     #: renders made for the per-material notes only (errors, no timing)
@@ -104,12 +109,13 @@ class Search:
     def _measure(self, ms, sss_method, integrator, spp, repeats, seed) -> dict:
         try:
             return measure(self.scene(ms, sss_method), integrator, spp, self.reference,
-                           repeats, seed)
+                           repeats, seed, weights=self.weights)
         except (RuntimeError, TypeError, ValueError) as e:
             # an integrator that cannot render this scene (e.g. deferred on
             # a light type it does not model): kept as a failed candidate
             return {"time_s": math.inf, "first_s": math.inf, "precompute_s": 0.0,
-                    "flip": math.inf, "relmse": math.inf, "seed": int(seed), "image": None,
+                    "flip": math.inf, "relmse": math.inf, "flip_frame": math.inf,
+                    "relmse_frame": math.inf, "seed": int(seed), "image": None,
                     "error": _root_cause(e)}
 
     def _record(self, label, integrator, spp, ms_label, ms, config, sss_method, repeats,

@@ -6,9 +6,11 @@ The scene (our geometry and textures, so its licence is the project's):
 a 6 m checkered floor (sRGB base-colour texture, nearest filter), a
 turntable node (rotated) carrying a cube (metallic-roughness and normal
 textures) and a gold sphere (factors only), a small emissive tile, a sun
-(directional, 2000 lux), a point light (1500 cd, range 8 m) and a spot
-light (4000 cd, cone 15-25 degrees), and a perspective camera (yfov 0.7
-rad, aspect 4:3).  Y up, metres.
+(directional, 3 lux), a point light (2.2 cd, range 8 m) and a spot light
+(6 cd, cone 15-25 degrees), and a perspective camera (yfov 0.7 rad, aspect
+4:3).  Y up, metres.  The values are in the viewers' convention of
+shading/tools/gltf.py (photometric numbers as radiance, exposure 0), what
+the 2000 lux / 1500 cd / 4000 cd of its first version were over 683 lm/W.
 
 Run:  python scenes/make_gltf_scene.py [OUT.glb]
 """
@@ -326,7 +328,7 @@ def showcase(path: str = OUT) -> str:
     gold = b.add_material(base_color=(1.0, 0.766, 0.336, 1), metallic=1.0, roughness=0.3,
                           name="gold")
     glow = b.add_material(base_color=(0.1, 0.1, 0.1, 1), metallic=0.0, roughness=0.5,
-                          emissive=(1.0, 0.5, 0.2), emissive_strength=2000.0, name="glow",
+                          emissive=(1.0, 0.5, 0.2), emissive_strength=3.0, name="glow",
                           double_sided=True)
     P, N, UV, F = quad(6.0)
     floor = b.add_node(mesh=b.add_mesh(P, F, N, UV, floor_mat, "floor"), name="floor")
@@ -341,12 +343,12 @@ def showcase(path: str = OUT) -> str:
     P, N, UV, F = quad(0.5)
     tile = b.add_node(mesh=b.add_mesh(P, F, N, UV, glow, "tile"), name="glowing tile",
                       translation=(0.0, 0.002, 1.0))
-    sun = b.add_node(light=b.add_light("directional", 2000.0, (1.0, 0.95, 0.85)), name="sun",
+    sun = b.add_node(light=b.add_light("directional", 3.0, (1.0, 0.95, 0.85)), name="sun",
                      rotation=quat_look((-0.4, -1.0, -0.5)))
-    point = b.add_node(light=b.add_light("point", 1500.0, (1.0, 0.8, 0.6), range=8.0),
+    point = b.add_node(light=b.add_light("point", 2.2, (1.0, 0.8, 0.6), range=8.0),
                        name="point", translation=(1.8, 1.6, 1.2))
     spot_pos = np.array([-1.8, 2.5, 1.5])
-    spot = b.add_node(light=b.add_light("spot", 4000.0, (0.6, 0.75, 1.0), inner=math.radians(15),
+    spot = b.add_node(light=b.add_light("spot", 6.0, (0.6, 0.75, 1.0), inner=math.radians(15),
                                         outer=math.radians(25)),
                       name="spot", translation=spot_pos.tolist(),
                       rotation=quat_look(np.array([-0.8, 0.45, -0.3]) - spot_pos))

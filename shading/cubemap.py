@@ -193,14 +193,14 @@ class _CubeStack:
         self._off = module.UInt32(self.offsets)
         self._res = module.Float(np.array(self.res, dtype=np.float32))
 
-    def lookup(self, d, level):
+    def lookup(self, d, level, active=True):
         """Bilinear RGB at directions d in level ``level`` (UInt32 per lane,
         clamped to the last level).  A direction that is zero or not finite
-        (a camera ray that hit nothing, a degenerate normal) reads nothing
-        and gives 0."""
+        (a camera ray that hit nothing, a degenerate normal), or a lane off
+        ``active``, reads nothing and gives 0."""
         m = self.module
         ok = bounds.all_finite(d) & (dr.maximum(dr.maximum(dr.abs(d.x), dr.abs(d.y)),
-                                                dr.abs(d.z)) > 0)
+                                                dr.abs(d.z)) > 0) & active
         d = dr.select(ok, d, m.Array3f(0.0, 0.0, 1.0))
         face, s, t = face_coords(d)
         level = dr.minimum(m.UInt32(level), len(self.res) - 1)
@@ -284,11 +284,11 @@ class CubeMap:
         vals = radiance_numpy(radiance, d)
         return cls(vals.T.reshape(6, res, res, 3), like)
 
-    def lookup(self, d):
+    def lookup(self, d, active=True):
         """Seamless bilinear RGB at directions d (Array3f, any length, not
         necessarily normalised); equals the texel at its centre.  0 where d
-        is zero or not finite."""
-        return self._stack.lookup(d, dr.zeros(self.module.UInt32, dr.width(d)))
+        is zero or not finite, or off ``active`` (such lanes read nothing)."""
+        return self._stack.lookup(d, dr.zeros(self.module.UInt32, dr.width(d)), active)
 
 
 def mip_chain(texels, res_min=MIP_RES_MIN):
@@ -376,10 +376,11 @@ class PrefilteredMap:
         """Level k as a CubeMap."""
         return CubeMap(self.levels[k], self.module)
 
-    def lookup(self, d, roughness):
+    def lookup(self, d, roughness, active=True):
         """Prefiltered radiance at directions d and roughness (Float or
         number, clamped to [0, 1]; NaN reads level 0): Array3f of d's
-        backend, 0 where d is zero or not finite."""
+        backend, 0 where d is zero or not finite, or off ``active`` (such
+        lanes read nothing: a G-buffer's background costs no gathers)."""
         m = self.module
         n = len(self.levels)
         r = bounds.clamp(m.Float(roughness) + dr.zeros(m.Float, dr.width(d)), 0.0, 1.0)
@@ -388,7 +389,7 @@ class PrefilteredMap:
         t = x - k0
         k0 = m.UInt32(k0)                                      # r in [0, 1]: k0 <= n - 2
         k1 = dr.minimum(k0 + 1, n - 1)
-        return dr.lerp(self._stack.lookup(d, k0), self._stack.lookup(d, k1), t)
+        return dr.lerp(self._stack.lookup(d, k0, active), self._stack.lookup(d, k1, active), t)
 
 
 def prefilter_map(radiance, res=128, levels=PREFILTER_LEVELS, samples=64,

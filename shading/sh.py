@@ -345,14 +345,16 @@ def sh_eval(coeffs, d, clamp=True):
     basis = sh_basis(_order_of(c.shape[0]), d)
     Float = type(d.x)
     rgb = [dr.zeros(Float, dr.width(d)) for _ in range(3)]
+    ok = bounds.all_finite(d)
     # Coefficients as an array read by gather, not literals: a new
     # environment reuses the compiled kernel instead of compiling a fresh one.
+    # The gathers are masked per lane (by ok): a gather at a literal index
+    # without a per-lane mask runs eagerly as its own memcpy, 27 small
+    # synchronous operations (~4 ms) per frame at order 2.
     coeff = Float(c.reshape(-1).astype(np.float32))
     for k, y in enumerate(basis):
         for ch in range(3):
-            # in bounds: 3 k + ch < 3 sh_count(order), the size of coeff
-            rgb[ch] = dr.fma(y, dr.gather(Float, coeff, 3 * k + ch), rgb[ch])
+            rgb[ch] = dr.fma(y, dr.gather(Float, coeff, 3 * k + ch, ok), rgb[ch])
     if clamp:
         rgb = [dr.maximum(v, 0.0) for v in rgb]
-    ok = bounds.all_finite(d)
     return backend(d).Array3f(*(dr.select(ok, v, 0.0) for v in rgb))

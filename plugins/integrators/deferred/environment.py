@@ -55,7 +55,7 @@ class ShIrradiance(Off):
     def precompute(self, radiance, s):
         return _sh.sh_irradiance_coeffs(_sh.sh_project(radiance, s.sh_order, like=mi.Float))
 
-    def irradiance(self, data, n_w):
+    def irradiance(self, data, n_w, active=True):
         return mi.Spectrum(_sh.sh_eval(data, mi.Array3f(n_w), clamp=True))
 
 
@@ -70,8 +70,8 @@ class IrradianceMap(Off):
     def precompute(self, radiance, s):
         return _cubemap.irradiance_map(radiance, res=s.irradiance_res, like=mi.Float)
 
-    def irradiance(self, data, n_w):
-        return mi.Spectrum(data.lookup(mi.Array3f(n_w)))
+    def irradiance(self, data, n_w, active=True):
+        return mi.Spectrum(data.lookup(mi.Array3f(n_w), active))
 
 
 class SplitSum(Off):
@@ -207,7 +207,8 @@ def shade(g, si, env, occ=1.0):
     v_w = si.to_world(si.wi)
     r_w = dr.normalize(2.0 * mu * n_w - v_w)           # mirror direction of v about n
     front = valid & (mu > 0)
-    E = diffuse.irradiance(g.env_cache["diffuse"], n_w) if diffuse.deterministic else None
+    E = diffuse.irradiance(g.env_cache["diffuse"], n_w, front) if diffuse.deterministic \
+        else None
     pref = g.env_cache.get("specular") if specular.deterministic else None
 
     for key, i, ad in mats.adapters():

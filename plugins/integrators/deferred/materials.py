@@ -170,7 +170,7 @@ class Pbr(Other):
         if E is not None:
             diff = diff_w * E
         if pref is not None:
-            spec = mi.Spectrum(pref.lookup(mi.Array3f(r_w), r_eq)) * spec_w
+            spec = mi.Spectrum(pref.lookup(mi.Array3f(r_w), r_eq, m)) * spec_w
         return diff, spec
 
     def area(self, g, si, m, mu, method, d, frame, e_diff):
@@ -233,7 +233,7 @@ class PhongFamily(Other):
         if pref is not None:
             albedo = albedo_lobe(self.lobe, self.normalized, mu, n_exp)
             rough = phong_model.roughness_equivalent_ggx(n_exp, self.lobe)
-            spec = mi.Spectrum(pref.lookup(mi.Array3f(r_w), rough)) * k_s * albedo
+            spec = mi.Spectrum(pref.lookup(mi.Array3f(r_w), rough, m)) * k_s * albedo
         return diff, spec
 
     def area(self, g, si, m, mu, method, d, frame, e_diff):

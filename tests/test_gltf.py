@@ -828,3 +828,81 @@ def test_every_integrator_loads(tmp_path, cache):
             d = gltf.load_gltf(path, resolution=(4, 4), cache_dir=cache, integrator=name)
             assert ("max_depth" in d["integrator"]) == (name in gltf.MAX_DEPTH_INTEGRATORS)
             mi.load_dict(d)
+
+
+def test_mesh_quantization_reads_integer_attributes(tmp_path, cache):
+    """KHR_mesh_quantization (ratified): SHORT positions (not normalized)
+    dequantized by the node's scale, BYTE normalized normals (Sec. 3.11:
+    max(c / 127, -1)), UNSIGNED_SHORT normalized UVs: a 2 m quad at y = 0
+    facing +y, its UVs spanning [0, 1]."""
+    import mitsuba as mi
+    P = np.array([[-1000, 0, -1000], [1000, 0, -1000], [1000, 0, 1000], [-1000, 0, 1000]], "<i2")
+    N = np.tile(np.array([0, 127, 0, 0], "<i1"), (4, 1))          # VEC3 padded to 4 bytes
+    UV = np.array([[0, 0], [65535, 0], [65535, 65535], [0, 65535]], "<u2")
+    F = np.array([0, 2, 1, 0, 3, 2], "<u2")
+    blobs = [P.tobytes(), N.tobytes(), UV.tobytes(), F.tobytes()]
+    offsets = np.cumsum([0] + [len(b) for b in blobs])
+    data = b"".join(blobs)
+    doc = {
+        "asset": {"version": "2.0"}, "extensionsUsed": ["KHR_mesh_quantization"],
+        "extensionsRequired": ["KHR_mesh_quantization"],
+        "buffers": [{"byteLength": len(data),
+                     "uri": "data:application/octet-stream;base64," +
+                            base64.b64encode(data).decode()}],
+        "bufferViews": [{"buffer": 0, "byteOffset": int(offsets[0]), "byteLength": len(blobs[0])},
+                        {"buffer": 0, "byteOffset": int(offsets[1]), "byteLength": len(blobs[1]),
+                         "byteStride": 4},
+                        {"buffer": 0, "byteOffset": int(offsets[2]), "byteLength": len(blobs[2])},
+                        {"buffer": 0, "byteOffset": int(offsets[3]), "byteLength": len(blobs[3])}],
+        "accessors": [{"bufferView": 0, "componentType": 5122, "count": 4, "type": "VEC3",
+                       "min": [-1000, 0, -1000], "max": [1000, 0, 1000]},
+                      {"bufferView": 1, "componentType": 5120, "normalized": True, "count": 4,
+                       "type": "VEC3"},
+                      {"bufferView": 2, "componentType": 5123, "normalized": True, "count": 4,
+                       "type": "VEC2"},
+                      {"bufferView": 3, "componentType": 5123, "count": 6, "type": "SCALAR"}],
+        "meshes": [{"primitives": [{"attributes": {"POSITION": 0, "NORMAL": 1, "TEXCOORD_0": 2},
+                                    "indices": 3}]}],
+        "nodes": [{"mesh": 0, "scale": [0.001, 0.001, 0.001]}],
+        "scenes": [{"nodes": [0]}], "scene": 0}
+    path = tmp_path / "quantized.gltf"
+    path.write_text(json.dumps(doc))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", gltf.GltfWarning)
+        d = gltf.load_gltf(str(path), resolution=(8, 8), cache_dir=cache)
+    scene = mi.load_dict(d)
+    bbox = scene.bbox()
+    np.testing.assert_allclose([bbox.min.x, bbox.min.z, bbox.max.x, bbox.max.z],
+                               [-1, -1, 1, 1], atol=1e-6)
+    params = mi.traverse(scene.shapes()[0])
+    n = np.array(params["vertex_normals"]).reshape(-1, 3)
+    uv = np.array(params["vertex_texcoords"]).reshape(-1, 2)
+    np.testing.assert_allclose(n, np.tile([0, 1, 0], (4, 1)), atol=1e-6)
+    assert uv.min() == 0.0 and uv.max() == 1.0
+
+
+def test_ior_and_specular_set_pbr_f0(tmp_path, cache):
+    """KHR_materials_ior 1.33 (water): F0 = (0.33 / 2.33)^2 = 0.020059;
+    with KHR_materials_specular factor 0.5 and colour (1, 1, 1): half of it
+    (and a warning: pbr's F90 stays 1); ior < 1 is refused in one line."""
+    b = GltfBuilder()
+    P, N, UV, F = quad(1.0)
+    mats = []
+    for ext in ({"KHR_materials_ior": {"ior": 1.33}},
+                {"KHR_materials_ior": {"ior": 1.33},
+                 "KHR_materials_specular": {"specularFactor": 0.5}}):
+        m = b.add_material((1, 1, 1, 1), 0.0, 0.5)
+        b.doc.materials[m].extensions = ext
+        mats.append(m)
+    b.use_extension("KHR_materials_ior")
+    b.use_extension("KHR_materials_specular")
+    nodes = [b.add_node(mesh=b.add_mesh(P, F, N, UV, m)) for m in mats] + [_top_down(b)]
+    path = b.save(str(tmp_path / "ior.glb"), nodes)
+    imp = gltf.import_gltf(path, cache_dir=cache, warn=False)
+    f0 = (0.33 / 2.33) ** 2
+    assert imp.scene["material_0"]["specular"] == pytest.approx(f0, rel=1e-12)
+    assert imp.scene["material_1"]["specular"] == pytest.approx(0.5 * f0, rel=1e-12)
+    assert sum("KHR_materials_specular approximated" in w for w in imp.warnings) == 1
+    b.doc.materials[mats[0]].extensions = {"KHR_materials_ior": {"ior": 0.5}}
+    bad = b.save(str(tmp_path / "bad_ior.glb"), nodes)
+    _one_line_error(bad, "KHR_materials_ior.ior = 0.5", "allowed")

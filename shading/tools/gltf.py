@@ -71,6 +71,10 @@ alphaMode BLEND                            ``mask`` with opacity = alpha (stocha
                                              transparency: no sorting, no order
                                              dependence; noise instead of a
                                              rasteriser's over-blending)
+KHR_materials_ior, KHR_materials_specular  ``specular`` (pbr's F0) = ((ior-1)/(ior+1))^2,
+                                             x mean specularColorFactor (at most 1)
+                                             x specularFactor (:meth:`specular_f0`)
+KHR_mesh_quantization                      integer (normalized or not) attributes
 COLOR_0 (linear)                           the primitive's material copy
                                              ``material_<i>_vertex_color`` whose
                                              base_color is the mesh attribute
@@ -168,7 +172,8 @@ DEFAULT_FAR_CLIP = 1e5
 
 #: Extensions this loader implements (a required one outside this list is an error).
 SUPPORTED_EXTENSIONS = ("KHR_lights_punctual", "KHR_materials_emissive_strength",
-                        "KHR_texture_transform")
+                        "KHR_texture_transform", "KHR_mesh_quantization",
+                        "KHR_materials_ior", "KHR_materials_specular")
 
 #: glTF component types (Sec. 3.6.2.2) as little-endian numpy dtypes.
 _COMPONENT = {5120: "<i1", 5121: "<u1", 5122: "<i2", 5123: "<u2", 5125: "<u4", 5126: "<f4"}
@@ -657,6 +662,9 @@ class _Importer:
                         % (index, alpha_mode))
 
         bsdf = {"type": "pbr"}
+        f0 = self.specular_f0(m, name)
+        if f0 is not None:
+            bsdf["specular"] = f0
         factor = list(pmr.baseColorFactor) if pmr and pmr.baseColorFactor else [1, 1, 1, 1]
         factor = (factor + [1.0] * 4)[:4]
         metallic = float(pmr.metallicFactor) if pmr and pmr.metallicFactor is not None else 1.0
@@ -701,6 +709,44 @@ class _Importer:
         bsdf["id"] = mat_id
         self.bsdfs[mat_id] = bsdf
         return mat_id
+
+    def specular_f0(self, m, name) -> Optional[float]:
+        """pbr's dielectric ``specular`` (F0) from KHR_materials_ior and
+        KHR_materials_specular, or None (pbr's default 0.04 = ior 1.5).
+
+        Ref: KHR_materials_ior (ratified): F0 = ((ior - 1) / (ior + 1))^2;
+        KHR_materials_specular (ratified): F0 = min(F0_ior x
+        specularColorFactor, 1) x specularFactor, where the spec scales the
+        whole dielectric specular (F90 too) by specularFactor.  pbr has one
+        scalar F0 and F90 = 1: the colour factor enters as its mean and the
+        weight on F0 only (a warning names what is approximated); textures
+        of either extension are not read (warned)."""
+        ext = m.extensions or {}
+        ior_ext, spec_ext = ext.get("KHR_materials_ior"), ext.get("KHR_materials_specular")
+        if ior_ext is None and spec_ext is None:
+            return None
+        ior = float((ior_ext or {}).get("ior", 1.5))
+        if ior == 0.0:          # the extension's convention: ior 0 is a full reflector
+            f0 = 1.0
+        elif ior < 1.0:
+            self.r.fail("%s: KHR_materials_ior.ior = %g; allowed: 0 or >= 1" % (name, ior))
+        else:
+            f0 = ((ior - 1.0) / (ior + 1.0)) ** 2
+        if spec_ext is not None:
+            weight = float(spec_ext.get("specularFactor", 1.0))
+            colour = np.asarray(spec_ext.get("specularColorFactor", (1.0, 1.0, 1.0)), float)
+            if not (0.0 <= weight <= 1.0) or colour.shape != (3,) or np.any(colour < 0):
+                self.r.fail("%s: KHR_materials_specular factors %r / %r; allowed: "
+                            "specularFactor in [0, 1], specularColorFactor 3 values >= 0"
+                            % (name, weight, colour.tolist()))
+            if weight < 1.0 or np.ptp(colour) > 0:
+                self.warn("%s: KHR_materials_specular approximated: pbr's F0 = min(F0_ior "
+                          "x mean colour, 1) x specularFactor, F90 stays 1" % name)
+            if spec_ext.get("specularTexture") or spec_ext.get("specularColorTexture"):
+                self.warn("%s: KHR_materials_specular textures are not read (the factors "
+                          "are)" % name)
+            f0 = min(f0 * float(colour.mean()), 1.0) * weight
+        return float(f0)
 
     def opacity(self, m, pmr, alpha_factor, mode, name):
         """The ``mask`` opacity of alphaMode MASK (1 where alpha >=

@@ -480,10 +480,15 @@ class _Validator:
                                      "(KHR_draco_mesh_compression), which this importer "
                                      "does not decode" if draco or
                                      "KHR_draco_mesh_compression" in used else ""))
-                    if a.get("type") != "VEC3" or a.get("componentType") != 5126:
+                    # KHR_mesh_quantization: (normalized) integer positions too
+                    quantized = "KHR_mesh_quantization" in used
+                    allowed_pos = (5126, 5120, 5121, 5122, 5123) if quantized else (5126,)
+                    if a.get("type") != "VEC3" or a.get("componentType") not in allowed_pos:
                         self.fail(wp + ".attributes.POSITION", "-> accessors[%d] is %s of %s; "
-                                  "allowed: VEC3 of FLOAT (5126)"
-                                  % (pos, fmt(a.get("type")), fmt(a.get("componentType"))))
+                                  "allowed: VEC3 of FLOAT (5126)%s"
+                                  % (pos, fmt(a.get("type")), fmt(a.get("componentType")),
+                                     ", or of BYTE, UNSIGNED_BYTE, SHORT, UNSIGNED_SHORT "
+                                     "(KHR_mesh_quantization)" if quantized else ""))
                 idx = p.get("indices")
                 if idx is not None:
                     a = accessors[int(idx)]

@@ -103,16 +103,17 @@ def env_result(mi, tmp_path_factory):
     return res, out, cache, rec
 
 
-def _path_ref_time_to_tol(mi, scene, reference, tol, max_depth):
+def _path_ref_time_to_tol(mi, scene, reference, tol, max_depth, weights=None):
     """Independently: the first path_ref spp (doubling) whose image at the
-    recommendation's seed meets ``tol``, and its warm frame time."""
+    recommendation's seed meets ``tol`` (over the pixels weighted by
+    ``weights``), and its warm frame time."""
     from shading.tools import recommend as rec
     from shading.tools.bench import metrics
     integ = mi.load_dict({"type": "path_ref", "max_depth": max_depth})
     spp = 1
     while spp <= 1024:
         img = rec._render(scene, integ, spp, rec.CANDIDATE_SEED)
-        if metrics.flip(img, reference) <= tol:
+        if metrics.flip(img, reference, weights=weights) <= tol:
             return spp, _warm_time(scene, integ, spp)
         spp *= 2
     return None, None
@@ -150,14 +151,23 @@ def test_recommended_meets_tolerance_and_is_not_slower(mi, env_result):
     assert res["reference"]["noise_flip"] <= rec.REF_NOISE_FRACTION * TOL or \
         res["reference"]["spp"] == MAX_REF_SPP
     img = rec.render_candidate(scene, res["integrator"], res["spp"], res["seed"])
-    f = metrics.flip(img, ref)
+    # the spheres leave background around them: the tolerance holds on the
+    # pixels they cover (coverage-weighted, tests below check the weights
+    # against a closed form), the frame's figures are reported beside
+    from shading.tools.recommend.measuring import coverage
+    w = coverage(scene)
+    assert w is not None and 0.2 < res["coverage"] < 0.9
+    f = metrics.flip(img, ref, weights=w)
     assert f <= TOL
     assert abs(f - res["flip"]) < 1e-6  # same seed, same image
-    assert abs(metrics.relmse(img, ref) - res["relmse"]) < 1e-6 * max(1.0, res["relmse"])
+    assert abs(metrics.relmse(img, ref, weights=w) - res["relmse"]) < \
+        1e-6 * max(1.0, res["relmse"])
+    f_frame = metrics.flip(img, ref)
+    assert abs(f_frame - res["flip_frame"]) < 1e-6 and f_frame <= f
     # not slower than path_ref reaching the same tolerance, timed side by side
     # here (50 % margin: warm times of one small frame on a shared 2-core
     # CPU vary by up to 1.7x between runs, PLATFORM.md)
-    spp, t_path = _path_ref_time_to_tol(mi, ref_scene, ref, TOL, 2)
+    spp, t_path = _path_ref_time_to_tol(mi, ref_scene, ref, TOL, 2, w)
     t_rec = _warm_time(scene, mi.load_dict(dict(res["integrator"])), res["spp"])
     if spp is not None:
         assert t_rec <= 1.5 * t_path, (res["integrator"], t_rec, spp, t_path)

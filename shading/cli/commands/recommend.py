@@ -18,13 +18,14 @@ HELP = "the cheapest integrator configuration that renders a scene within an err
 
 
 def _resolution(text):
+    """'WxH' or 'N' (render's parser: one rule for every command)."""
     import argparse
+    from shading.cli import UserError
+    from .render import parse_resolution
     try:
-        w, h = (int(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise argparse.ArgumentTypeError("--resolution %r: expected WxH, e.g. 128x128"
-                                         % text) from None
-    return w, h
+        return parse_resolution(text)
+    except UserError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
 
 
 def add_arguments(parser):

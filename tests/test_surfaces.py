@@ -216,3 +216,27 @@ def test_deferred_through_a_mask_matches_path_ref():
     assert ref.mean() > 0.005
     err = abs(ours.mean() - ref.mean()) / ref.mean()
     assert err < 0.05, (ours.mean(), ref.mean())
+
+
+def test_monte_carlo_fallback_is_named_once():
+    """A material no adapter models (Mitsuba's roughconductor) is lit by
+    Monte Carlo: deferred says so once, naming the material, however many
+    frames it renders; modelled materials (pbr under a normal map) are
+    not named."""
+    import warnings
+    from plugins.integrators.deferred.materials import MaterialFallbackWarning
+    scene = _asset_scene({"type": "roughconductor", "alpha": 0.3}, {"type": "deferred"},
+                         res=8, spp=1)
+    with warnings.catch_warnings(record=True) as rec:
+        warnings.simplefilter("always")
+        integ = mi.load_dict({"type": "deferred"})
+        for seed in range(2):
+            mi.render(scene, integrator=integ, seed=seed)
+    hits = [w for w in rec if issubclass(w.category, MaterialFallbackWarning)]
+    assert len(hits) == 1 and "'m'" in str(hits[0].message) and "RoughConductor" in \
+        str(hits[0].message), [str(w.message) for w in rec]
+    quiet = _asset_scene(_wrapped("normalmap"), {"type": "deferred"}, res=8, spp=1)
+    with warnings.catch_warnings(record=True) as rec:
+        warnings.simplefilter("always")
+        mi.render(quiet)
+    assert not [w for w in rec if issubclass(w.category, MaterialFallbackWarning)]

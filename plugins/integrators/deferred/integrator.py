@@ -236,7 +236,7 @@ from plugins.integrators.deferred import occlusion as _occlusion
 from plugins.integrators.deferred import punctual as _punctual
 from plugins.integrators.deferred import subsurface as _subsurface
 from plugins.integrators.deferred.gbuffer import GBuffer, RenderState
-from plugins.integrators.deferred.materials import MODEL_SUBSURFACE, Materials
+from plugins.integrators.deferred.materials import MODEL_SUBSURFACE, Materials, warn_fallbacks
 from plugins.integrators.deferred.settings import PLUGIN, DeferredSettings, docstring_table
 from plugins.integrators.deferred.subsurface import curvature_gbuffer
 from plugins.integrators.deferred.visibility import LightVisibility
@@ -335,6 +335,7 @@ class DeferredIntegrator(ADIntegrator):
 
     def render(self, scene, sensor=0, seed=0, spp=0, develop=True, evaluate=True):
         self._use_sensor(scene, sensor)
+        warn_fallbacks(scene, self._warned)
         self.precompute(scene)
         t0 = time.perf_counter()
         try:

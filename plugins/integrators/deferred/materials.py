@@ -64,6 +64,32 @@ def material_model(inst) -> tuple:
     return MODEL_OTHER
 
 
+class MaterialFallbackWarning(UserWarning):
+    """A material with no real-time model: deferred lights it by Monte Carlo
+    of its whole BSDF (the slow path), named once per material."""
+
+
+def warn_fallbacks(scene, warned: set) -> None:
+    """One MaterialFallbackWarning per material of ``scene`` (inside its
+    wrappers) that no adapter models, naming it and the reason; ``warned``
+    (the integrator's set) keeps it to once."""
+    import warnings
+    for shape in scene.shapes():
+        for inst in layers(shape.bsdf()).leaves():
+            if inst is None or material_model(inst) != MODEL_OTHER:
+                continue
+            name = inst.id() or shape.id() or inst.class_name()
+            key = ("material", name)
+            if key in warned:
+                continue
+            warned.add(key)
+            warnings.warn(MaterialFallbackWarning(
+                "deferred: material %r (%s) has no real-time model (pbr, lambert, phong, "
+                "blinn_phong, subsurface and Mitsuba's diffuse have): it is lit by Monte "
+                "Carlo of its whole BSDF, env_samples / area_samples rays per pixel"
+                % (name, inst.class_name())), stacklevel=3)
+
+
 def scene_models(scene) -> list:
     """Distinct model keys of the scene's materials (inside their wrappers,
     which deferred resolves: plugins.integrators.surfaces), in a stable

@@ -25,7 +25,6 @@ mapping and solid-angle-weighted supersampling):
 """
 from __future__ import annotations
 
-import argparse
 import math
 import os
 import sys
@@ -33,9 +32,9 @@ import sys
 import numpy as np
 
 try:
-    from scenes.make_sun_env import make
+    from scenes.make_sun_env import env_arguments, make, write_env
 except ImportError:                      # run as a script from scenes/
-    from make_sun_env import make
+    from make_sun_env import env_arguments, make, write_env
 
 DOME_ZENITH = 0.62
 DOME_HORIZON = 0.37
@@ -72,21 +71,11 @@ def radiance(d: np.ndarray) -> np.ndarray:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--width", type=int, default=256)
-    parser.add_argument("--height", type=int, default=128)
-    parser.add_argument("--out", default=os.path.join(HERE, "studio.exr"))
-    args = parser.parse_args(argv)
-
-    import shading  # noqa: F401  (Dr.Jit's libLLVM, for imageio's imports)
-    from shading.tools import imageio
-
+    args = env_arguments(__doc__, 256, 128, os.path.join(HERE, "studio.exr"), argv)
     env = make(args.width, args.height, supersample=4, radiance=radiance)
-    imageio.write_exr(args.out, env.astype(np.float16).astype(np.float32),
-                      header={"comment": "scenes/make_studio_env.py: equirectangular, +y up, "
-                                         "envmap texel mapping; neutral studio"})
-    print("wrote %s (%dx%d), max %.4g, mean %.4g"
-          % (args.out, args.width, args.height, env.max(), env.mean()))
+    write_env(args.out, env.astype(np.float16).astype(np.float32),
+              "scenes/make_studio_env.py: equirectangular, +y up, envmap texel "
+              "mapping; neutral studio")
     return 0
 
 

@@ -113,25 +113,33 @@ def make(width: int = 128, height: int = 64, supersample: int = SUPERSAMPLE,
     return out.astype(np.float32)
 
 
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--width", type=int, default=128)
-    parser.add_argument("--height", type=int, default=64)
-    parser.add_argument("--out", default=os.path.join(HERE, "sun_env.exr"))
-    args = parser.parse_args(argv)
+def env_arguments(doc: str, width: int, height: int, out: str, argv=None):
+    """The environment scripts' command line: --width, --height, --out."""
+    parser = argparse.ArgumentParser(description=doc.split("\n\n")[0])
+    parser.add_argument("--width", type=int, default=width)
+    parser.add_argument("--height", type=int, default=height)
+    parser.add_argument("--out", default=out)
+    return parser.parse_args(argv)
 
+
+def write_env(path: str, env: np.ndarray, comment: str) -> None:
+    """Write an environment map as EXR with its provenance, and say so."""
     import shading  # noqa: F401  (Dr.Jit's libLLVM, for imageio's imports)
     from shading.tools import imageio
-
-    env = make(args.width, args.height)
-    header = {"comment": "scenes/make_sun_env.py: equirectangular, +y up, envmap texel "
-                         "mapping; sun radius %g deg at elevation %g, azimuth %g deg, "
-                         "irradiance %g; %dx%d supersampling"
-                         % (SUN_RADIUS_DEG, SUN_ELEVATION, SUN_AZIMUTH, SUN_IRRADIANCE,
-                            SUPERSAMPLE, SUPERSAMPLE)}
-    imageio.write_exr(args.out, env, header=header)
+    imageio.write_exr(path, env, header={"comment": comment})
     print("wrote %s (%dx%d), max %.4g, mean %.4g"
-          % (args.out, args.width, args.height, env.max(), env.mean()))
+          % (path, env.shape[1], env.shape[0], env.max(), env.mean()))
+
+
+def main(argv=None) -> int:
+    args = env_arguments(__doc__, 128, 64, os.path.join(HERE, "sun_env.exr"), argv)
+    env = make(args.width, args.height)
+    write_env(args.out, env,
+              "scenes/make_sun_env.py: equirectangular, +y up, envmap texel "
+              "mapping; sun radius %g deg at elevation %g, azimuth %g deg, "
+              "irradiance %g; %dx%d supersampling"
+              % (SUN_RADIUS_DEG, SUN_ELEVATION, SUN_AZIMUTH, SUN_IRRADIANCE,
+                 SUPERSAMPLE, SUPERSAMPLE))
     return 0
 
 

@@ -37,18 +37,17 @@ from shading.normal_map import (bump_map_normal, frame_from_normal, normal_map_n
                                 terminator_shadowing)
 
 
-def _local(frame_s, frame_t, frame_n, v):
-    return mi.Vector3f(dr.dot(v, frame_s), dr.dot(v, frame_t), dr.dot(v, frame_n))
-
-
 class Resolved:
     """A wavefront shaded through its wrappers: ``si`` (perturbed frames,
     wi in them), ``bsdf`` (the materials inside), and for the perturbed
     lanes ``perturbed`` (a Bool), ``frame0`` (the unperturbed world frame)
     and ``n_rel`` (the perturbed normal relative to it)."""
 
-    def __init__(self, si, bsdf):
+    def __init__(self, si, bsdf, can_perturb):
         self.si, self.bsdf = si, bsdf
+        #: whether a normal or bump map is on any lane's way (known in
+        #: Python from the scene's wrappers: no mid-trace evaluation)
+        self.can_perturb = can_perturb
         self.perturbed = mi.Bool(False)
         self.frame0 = mi.Frame3f(si.sh_frame)
         self.n_rel = mi.Vector3f(0.0, 0.0, 1.0)
@@ -57,9 +56,9 @@ class Resolved:
         """What a normal or bump map multiplies the material's value toward
         the light direction ``wo`` (local to ``si``'s perturbed frame) by:
         Estevez et al.'s shadowing, and 0 where wo is below the unperturbed
-        or the perturbed horizon but not both.  None when no lane is
-        perturbed.  Only for ``si`` the resolved hits themselves."""
-        if not dr.any(self.perturbed):
+        or the perturbed horizon but not both.  None when no wrapper of the
+        scene perturbs the frame.  Only for ``si`` the resolved hits themselves."""
+        if not self.can_perturb:
             return None
         wo_w = si.to_world(wo)
         wo0 = self.frame0.to_local(wo_w)
@@ -84,6 +83,7 @@ class Surfaces:
             if tree.kind != "leaf":
                 self.trees.append(tree)
         self.has_mask = any(t.any("mask") for t in self.trees)
+        self.can_perturb = any(t.any("normalmap") or t.any("bumpmap") for t in self.trees)
 
     def __bool__(self):
         return bool(self.trees)
@@ -125,7 +125,7 @@ class Surfaces:
     def resolve(self, si, bsdf, active) -> Resolved:
         """The wavefront ``si`` / ``bsdf`` (per-lane BSDF pointers) shaded
         through its wrappers."""
-        out = Resolved(si, bsdf)
+        out = Resolved(si, bsdf, self.can_perturb)
         for t in self.trees:
             lanes = active & (bsdf == mi.BSDFPtr(t.bsdf))
             self._walk(t, mi.SurfaceInteraction3f(si), lanes, out, None, None)
@@ -166,7 +166,7 @@ class Surfaces:
         s, tt, n = frame_from_normal(n)
         si_p = mi.SurfaceInteraction3f(si)
         si_p.sh_frame = mi.Frame3f(si.to_world(s), si.to_world(tt), si.to_world(n))
-        si_p.wi = _local(s, tt, n, si.wi)
+        si_p.wi = mi.Frame3f(s, tt, n).to_local(si.wi)
         if frame0 is None:          # the first perturbation on the way
             frame0, n_rel = mi.Frame3f(si.sh_frame), n
         self._walk(t.children[0], si_p, lanes, out, frame0, n_rel)

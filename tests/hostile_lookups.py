@@ -200,6 +200,13 @@ def run_screen(m):
     report("contact_shadow.contact_shadow(nan direction)",
            contact_shadow.contact_shadow(cam, depth, nrm, valid, p, m.Array3f(NAN, 0, INF),
                                          NAN, 3, 0.1))
+    from shading.realtime.screen_space import ssr
+    for name, dvec, dist in (("", m.Array3f(0.1, -0.2, 1.0), 5.0),
+                             ("(nan, inf, zero direction)", m.Array3f(NAN, 0.0, INF), NAN),
+                             ("(zero direction)", m.Array3f(0.0, 0.0, 0.0), INF)):
+        hit = ssr.trace(cam, depth, nrm, valid, p, dvec, dist, steps=6, thickness=0.5,
+                        refine=2)
+        report("ssr.trace" + name, m.Float(hit.index), hit.distance, hit.u, hit.v)
     img = m.Array3f(depth, depth * 0.5, 1.0 + 0.0 * depth)
     mfp = m.Array3f(m.Float(np.resize(np.array([0.1, NAN, 0.0, INF, 1e30], np.float32),
                                       W * H)), 0.1, 0.2)

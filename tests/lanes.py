@@ -43,7 +43,7 @@ DEFERRED_PARTS = {
     "shading": ("phong", "gouraud", "flat"),
     "sss": ("none", "screen_space", "preintegrated"),
     "indirect_diffuse": ("none", "probes", "mc"),
-    "indirect_specular": ("none", "probes", "mc"),
+    "indirect_specular": ("none", "probes", "ssr", "mc"),
 }
 
 

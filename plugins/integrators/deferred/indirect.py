@@ -44,6 +44,25 @@ else the scene's bounds), through each material's split-sum specular.
 Outside the box it reads nothing.  Several probes blended by their
 influence volumes are not built: one probe, one box.
 
+``ssr`` (specular; McGuire & Mara 2014,
+:mod:`shading.realtime.screen_space.ssr`): screen-space reflections.
+The frame's radiance without the reflections and without the emitters'
+own emission (what the direct terms count) is averaged per pixel into a
+colour buffer (each pixel from its lanes that see its centre's surface);
+each shading point's mirror direction is marched through a pixel-centre
+depth buffer of the camera (``ssr_steps``, ``ssr_thickness``,
+``ssr_max_distance``, ``ssr_refine``), and where it hits, the colour
+there is the reflected radiance, weighted by the fade at the screen's
+border (``ssr_edge_fade``) and by the roughness hand-over
+(``ssr_max_roughness``); the rest of the weight reads the fallback,
+the reflection probe (``ssr_fallback`` = probes) or nothing beyond the
+environment's IBL (environment).  Through each material's split-sum
+specular, as the probe: the reflected colour is read along one direction,
+sharp at every roughness below the cut-off (a real-time renderer blurs it
+by a mip chain or samples the lobe).  One bounce: the colour buffer has
+no reflections of its own.  Paths it covers: emitter -> ... -> a surface
+on the screen -> shading point -> camera, as the probes'.
+
 ``mc`` (diffuse, specular, or both): the exact complement, ``path_ref``'s
 own estimator past the first bounce.  Per camera sample, one direction
 sampled from the shading point's BSDF restricted to the term's lobes
@@ -80,9 +99,14 @@ class Off:
     """``none``: no indirect light (the direct terms only)."""
     baked = False
     monte_carlo = False
+    screen_space = False
 
     def key(self, s):
         return None
+
+    def bakes(self, s) -> bool:
+        """Whether the method needs its bake under settings ``s``."""
+        return self.baked
 
 
 class Probes(Off):
@@ -109,11 +133,30 @@ class ReflectionProbes(Off):
                 s.probe_box, s.prefilter_samples, s.indirect_max_depth, s.refl_probe_parallax)
 
 
+class ScreenSpace(ReflectionProbes):
+    """``ssr``: screen-space reflections of the frame's own colour
+    (shading.realtime.screen_space.ssr; module docstring), the
+    reflection probe (``ssr_fallback`` = probes: baked as for ``probes``)
+    or nothing (environment: the IBL's) where they miss."""
+    screen_space = True
+
+    def bakes(self, s) -> bool:
+        return s.ssr_fallback == "probes"
+
+
 #: ``indirect_diffuse``
 METHODS = {"none": Off(), "probes": Probes(), "mc": MonteCarlo()}
 #: ``indirect_specular``
-SPECULAR = {"none": Off(), "probes": ReflectionProbes(), "mc": MonteCarlo()}
+SPECULAR = {"none": Off(), "probes": ReflectionProbes(), "ssr": ScreenSpace(),
+            "mc": MonteCarlo()}
 VISIBILITY = ("chebyshev", "none")
+#: ``ssr_fallback``: what a screen-space reflection that misses reads
+SSR_FALLBACKS = ("probes", "environment")
+#: A lane sees its pixel centre's surface when their view depths differ by
+#: at most this fraction (the colour buffer of ``ssr``)
+SSR_SAME_SURFACE = 1e-2
+#: ``ssr_thickness`` = -1: the depth buffer's thickness, times the scene's diameter
+SSR_THICKNESS = 0.02
 
 #: The lobes of each indirect term, for the BSDF sampling of ``mc``.
 DIFFUSE_LOBES = mi.BSDFFlags.Diffuse
@@ -436,3 +479,95 @@ def shade(g, si, field):
     return _environment.adapter_light(g, si, irradiance)
 
 
+
+
+class _ScreenReflection:
+    """The lookup ``shade_ssr`` hands to the materials' split-sum specular
+    in place of a prefiltered map: along the mirror direction ``d`` the
+    frame's colour where the screen-space march hits, weighted by the
+    edge and roughness fades, the rest from ``fallback`` (a lookup, or
+    None: nothing).  The march runs once, on the first lookup (every
+    material reads the same mirror direction)."""
+
+    def __init__(self, g, colour, march, fallback):
+        self.g, self.colour, self.march, self.fallback = g, colour, march, fallback
+        self._hit = None
+
+    def lookup(self, d, roughness, active=True):
+        from shading.realtime.screen_space.ssr import roughness_fade
+        s = self.g.settings
+        if self._hit is None:
+            self._hit = self.march(d)
+        hit, weight, index = self._hit
+        w = dr.select(hit & active, weight * roughness_fade(roughness, s.ssr_max_roughness),
+                      0.0)
+        value = mi.Spectrum(dr.gather(mi.Color3f, self.colour, index, hit))
+        if self.fallback is None:
+            return dr.select(active, w * value, 0.0)
+        back = mi.Spectrum(self.fallback.lookup(d, roughness, active))
+        return dr.select(active, w * value + (1.0 - w) * back, 0.0)
+
+
+def ssr_scale(scene) -> float:
+    """The scene's diameter (its bounding sphere's; 1 without bounds), the
+    unit of the ``ssr`` defaults."""
+    bb = scene.bbox()
+    r = bb.bounding_sphere().radius if bb.valid() else 0.0
+    return 2.0 * float(r) if np.isfinite(r) and r > 0 else 1.0
+
+
+def shade_ssr(g, frame):
+    """``indirect_specular`` = ssr at the G-buffer's hits: ``frame`` the
+    frame's radiance per lane without the reflections and without the
+    emitters' own emission (the direct terms count it), averaged per pixel
+    into the colour buffer the reflections read; the reflected rays
+    marched through a pixel-centre depth buffer of the camera
+    (shading.realtime.screen_space.ssr.trace, McGuire & Mara 2014), each
+    approximated material's split-sum specular weighting what they hit
+    (through its adapter, as a probe's).  Detached: no gradient flows
+    through the reflected colour."""
+    from plugins.integrators import screen_space as _ss
+    from shading.realtime.screen_space import ssr as _ssr
+    from shading.realtime.screen_space.ao import gbuffer_to_view
+    s, scene, si = g.settings, g.scene, g.si
+    sensor = g.state.sensor if g.state.sensor is not None else scene.sensors()[0]
+    pixel = g.state.pixel
+    if pixel is None or dr.width(pixel) != dr.width(g.valid):
+        raise RuntimeError("deferred: indirect_specular = 'ssr' needs the camera samples' "
+                           "pixels; render through mi.render")
+    film = sensor.film()
+    cam = _ss.camera_from_sensor(sensor, "deferred")
+    w, h = (int(v) for v in film.crop_size())
+    scale = ssr_scale(scene)
+    max_distance = s.ssr_max_distance if s.ssr_max_distance > 0 else scale
+    thickness = s.ssr_thickness if s.ssr_thickness > 0 else SSR_THICKNESS * scale
+    with dr.suspend_grad():
+        gb = _ss.gbuffer(scene, sensor)
+        depth, n_view = gbuffer_to_view(cam, gb.position, gb.normal, gb.valid)
+        ok = gb.valid & dr.isfinite(depth)
+        # the colour buffer: per pixel, the mean of its lanes that see the
+        # surface its centre sees (a pixel on an edge would otherwise mix
+        # the two sides' colours into what a reflection reads)
+        idx, inside = _ss.pixel_index(pixel, film)
+        inside &= g.valid
+        p = mi.Point3f(dr.detach(si.p))
+        z_centre = dr.gather(mi.Float, depth, idx, inside)
+        same = inside & (dr.abs(cam.to_view(p)[2] - z_centre) <= SSR_SAME_SURFACE * z_centre)
+        frame = mi.Color3f(dr.detach(frame))
+        acc = dr.zeros(mi.Color3f, w * h)
+        dr.scatter_add(acc, frame, idx, same)
+        cnt = dr.zeros(mi.Float, w * h)
+        dr.scatter_add(cnt, mi.Float(1.0), idx, same)
+        colour = acc / dr.maximum(cnt, 1.0)
+        jitter = g.sampler.next_1d(g.valid)
+
+    def march(d):
+        """(hit, edge weight, hit pixel) of the mirror rays ``d``."""
+        with dr.suspend_grad():
+            r = _ssr.trace(cam, depth, n_view, ok, p, mi.Vector3f(dr.detach(d)), max_distance,
+                           steps=s.ssr_steps, thickness=thickness, refine=s.ssr_refine,
+                           jitter=jitter, active=g.valid)
+            return r.hit, _ssr.edge_fade(r.u, r.v, (w, h), s.ssr_edge_fade), r.index
+    fallback = g.reflection.at(si.p) if g.reflection is not None else None
+    return _environment.adapter_light(g, si, None, _ScreenReflection(g, colour, march,
+                                                                     fallback))

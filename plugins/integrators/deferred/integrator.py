@@ -25,7 +25,9 @@ Indirect light: none by default (``indirect_diffuse`` and
 least one more surface bounce from irradiance probes baked by ``path_ref``
 (:mod:`plugins.integrators.deferred.indirect`, Majercik et al. 2019);
 ``indirect_specular`` = probes adds the glossy and specular light of those
-paths from one box-projected reflection probe (Lagarde & Zanuttini 2012);
+paths from one box-projected reflection probe (Lagarde & Zanuttini 2012),
+``ssr`` from screen-space reflections of the frame's own colour (McGuire &
+Mara 2014), falling back to the probe;
 ``mc`` (either term) adds it by ``path_ref``'s own estimator started at
 the G-buffer hit, through the term's lobes.  Each path is counted once:
 what arrives from the next surface is its radiance minus its emitter's
@@ -348,7 +350,7 @@ class DeferredIntegrator(ADIntegrator):
                 ("_indirect", _indirect.METHODS[self.s.indirect_diffuse], _indirect.bake),
                 ("_reflection", _indirect.SPECULAR[self.s.indirect_specular],
                  _indirect.bake_reflection)):
-            if not method.baked:
+            if not method.bakes(self.s):
                 setattr(self, attr, None)
                 setattr(self, attr + "_key", None)
                 continue
@@ -560,7 +562,8 @@ class DeferredIntegrator(ADIntegrator):
         show = mi.Bool(active)
         if s.hide_emitters:
             show &= si.is_valid()               # hidden environment (area: skipped)
-        L = mi.Spectrum(finite(si.emitter(scene).eval(si, show)))
+        Le = mi.Spectrum(finite(si.emitter(scene).eval(si, show)))
+        L = dr.zeros(mi.Spectrum, dr.width(valid))     # all but the emitters' emission
         if scene_has_emissive_bsdf(scene):
             front = valid & (mi.Frame3f.cos_theta(si.wi) > 0)
             Le_mat = mi.Spectrum(bsdf.eval_attribute_3("emissive", si, front))
@@ -575,19 +578,22 @@ class DeferredIntegrator(ADIntegrator):
         points = _frequency.points(g, self._warned_shapes)
         if points[0][1] is None:                        # phong: the hit itself
             lit = self._lighting(g, si, occ)
+            L += _subsurface.screen_space(g, lit) if screen_sss else lit
+        else:
+            lit = dr.zeros(mi.Spectrum, dr.width(valid))
+            for si_k, weight in points:
+                c = weight * self._lighting(g, si_k, occ)
+                if screen_sss:
+                    lit += c                # blurred together, then added
+                else:
+                    L += c
             if screen_sss:
-                lit = _subsurface.screen_space(g, lit)
-            return L + lit, valid
-        lit = dr.zeros(mi.Spectrum, dr.width(valid))
-        for si_k, weight in points:
-            c = weight * self._lighting(g, si_k, occ)
-            if screen_sss:
-                lit += c                # blurred together, then added
-            else:
-                L += c
-        if screen_sss:
-            L += _subsurface.screen_space(g, lit)
-        return L, valid
+                L += _subsurface.screen_space(g, lit)
+
+        # ------------- Screen-space reflections of the frame's colour -----------
+        if _indirect.SPECULAR[s.indirect_specular].screen_space:
+            L += _indirect.shade_ssr(g, L)
+        return Le + L, valid
 
     def _lighting(self, g, si, occ):
         """The light the shading point ``si`` reflects toward si.wi:
@@ -608,7 +614,7 @@ class DeferredIntegrator(ADIntegrator):
             L += _environment.shade(g, si, env, occ)
         if g.indirect is not None:
             L += _indirect.shade(g, si, g.indirect)
-        if g.reflection is not None:
+        if g.reflection is not None and not _indirect.SPECULAR[s.indirect_specular].screen_space:
             L += _indirect.shade_reflection(g, si, g.reflection)
         if _indirect.mc_lobes(s):
             L += _indirect.shade_mc(g, si)

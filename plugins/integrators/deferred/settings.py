@@ -94,8 +94,8 @@ OPTIONS = (
            "by path_ref, or path_ref's own estimator (mc)", choices=INDIRECT_DIFFUSE),
     Option("indirect_specular", "choice", "none", "indirect glossy and specular light "
            "(paths with one more surface bounce, through those lobes): none, a box-projected "
-           "reflection probe baked by path_ref, or path_ref's own estimator (mc)",
-           choices=INDIRECT_SPECULAR),
+           "reflection probe baked by path_ref, screen-space reflections (ssr) or "
+           "path_ref's own estimator (mc)", choices=INDIRECT_SPECULAR),
     Option("indirect_max_depth", "int", -1, "probes' bake and mc: path_ref's max_depth "
            "from the shading point", lo=2, special=(-1,),
            allowed="-1 (unbounded, Russian roulette) or >= 2"),
@@ -121,6 +121,22 @@ OPTIONS = (
            count=3),
     Option("refl_probe_parallax", "bool", True, "reflection probe: project the lookups on "
            "the box proxy (false: read it as a distant environment)"),
+    Option("ssr_fallback", "choice", "probes", "ssr: where the march misses, the "
+           "reflection probe (baked as for probes) or nothing beyond the environment's IBL",
+           choices=_indirect.SSR_FALLBACKS),
+    Option("ssr_max_distance", "float", -1.0, "ssr: length of the marched ray (scene "
+           "units)", lo=0.0, lo_open=True, special=(-1.0,),
+           allowed="-1 (the scene's diameter) or > 0"),
+    Option("ssr_thickness", "float", -1.0, "ssr: depth of the slab behind the depth "
+           "buffer a ray hits (scene units)", lo=0.0, lo_open=True, special=(-1.0,),
+           allowed="-1 (%g of the scene's diameter) or > 0" % _indirect.SSR_THICKNESS),
+    Option("ssr_steps", "int", 64, "ssr: most samples along the marched ray (at least a "
+           "pixel apart)", lo=1),
+    Option("ssr_refine", "int", 4, "ssr: bisections of a hit", lo=0),
+    Option("ssr_max_roughness", "float", 0.5, "ssr: roughness above which the reflection "
+           "hands over to the fallback (faded from 0.8 of it)", lo=0.0, lo_open=True),
+    Option("ssr_edge_fade", "float", 0.1, "ssr: fade of the hits over this fraction of the "
+           "screen at its borders", lo=0.0, hi=0.5),
     Option("probe_visibility", "choice", "chebyshev", "probes: the distance-moment test "
            "against leaks (Majercik et al. 2019), or none", choices=_indirect.VISIBILITY),
     Option("ambient", "rgb", (0.0, 0.0, 0.0), "constant radiance times the diffuse albedo "

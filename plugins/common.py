@@ -207,8 +207,9 @@ class Option:
 
     ``kind``: 'choice' (``choices``), 'int', 'float', 'bool', 'rgb' (a
     number or three, >= 0), 'optional_float' (None or a float) or
-    'numbers' (None, or ``count`` numbers: a string "a, b, c" or a
-    vector; integers when ``integer``; each in [lo, hi]).
+    'numbers' (None, or ``count`` numbers, or with ``repeat`` any
+    positive multiple of ``count``: a string "a, b, c" or a vector;
+    integers when ``integer``; each in [lo, hi]).
     Numbers lie in [lo, hi] (None: open; ``lo_open``: > lo); ``special``
     lists values allowed outside that range (-1 'unlimited', 0 'auto'),
     ``odd`` asks an odd integer.  ``allowed`` overrides the generated text
@@ -226,6 +227,7 @@ class Option:
     allowed: str = ""
     count: int = 0
     integer: bool = False
+    repeat: bool = False
 
     def rule(self) -> str:
         """What is allowed, as the error messages and the table say it."""
@@ -240,7 +242,8 @@ class Option:
         if self.kind == "numbers":
             each = Option(self.name, "int" if self.integer else "float", None, "",
                           lo=self.lo, hi=self.hi, lo_open=self.lo_open).rule()
-            return "None, or %d values, each %s" % (self.count, each.replace("integer ", "")
+            how = ("a multiple of %d values" if self.repeat else "%d values") % self.count
+            return "None, or %s, each %s" % (how, each.replace("integer ", "")
                                                      if self.integer else each) \
                 + (" (integers)" if self.integer else "")
         what = ("odd integer" if self.odd else "integer") if self.kind == "int" else ""
@@ -317,7 +320,10 @@ class Option:
                 items = [float(t) for t in np.asarray(value, dtype=np.float64).ravel()]
         except (TypeError, ValueError):
             items = None
-        if items is None or len(items) != self.count:
+        if self.repeat:
+            if items is None or not items or len(items) % self.count:
+                self._fail(plugin, value, "must be a multiple of %d numbers" % self.count)
+        elif items is None or len(items) != self.count:
             self._fail(plugin, value, "must be %d numbers" % self.count)
         each = Option(self.name, "int" if self.integer else "float", None, "", lo=self.lo,
                       hi=self.hi, lo_open=self.lo_open)

@@ -277,3 +277,35 @@ def test_box_exit_closed_forms():
     np.testing.assert_allclose(np.array(v)[:, 1], [0.5, -1.0, 0.0] / np.linalg.norm(
         [0.5, -1.0, 0.0]), rtol=1e-6)
     assert not np.array(ok)[3]
+
+
+def test_reflection_probes_blend_by_their_influence_volumes():
+    """Two probes of constant radiance 1 and 3 over the boxes [0, 2]^3 and
+    [1, 3]^3, blend 0.5 (by hand): inside one box its probe alone; in the
+    overlap the weights min(1, depth / blend) normalised; outside both,
+    nothing."""
+    from shading.arrays import backend
+    from shading.realtime.ibl import cubemap
+    from shading.realtime.indirect.reflection import ReflectionProbe, ReflectionProbeSet
+    m = backend(mi.Float(0.0))
+
+    def probe(value, lo, hi):
+        pref = cubemap.PrefilteredMap([np.full((6, 4, 4, 3), value, np.float32)], m)
+        c = tuple(0.5 * (a + b) for a, b in zip(lo, hi))
+        return ReflectionProbe(pref, c, lo, hi)
+    probes = ReflectionProbeSet([probe(1.0, (0, 0, 0), (2, 2, 2)),
+                                 probe(3.0, (1, 0, 0), (3, 2, 2))], blend=0.5)
+    x = [0.5, 2.5, 1.5, 1.25, 3.5]
+    p = mi.Point3f(mi.Float(x), mi.Float(1.0), mi.Float(1.0))
+    v = np.array(probes.at(p).lookup(mi.Vector3f(0.0, 1.0, 0.0), mi.Float(0.0)))[0]
+    np.testing.assert_allclose(v, [1.0, 3.0, 2.0, (1.0 + 0.5 * 3.0) / 1.5, 0.0], rtol=1e-5)
+
+
+def test_reflection_probe_and_ssr_options_are_checked():
+    for bad in ("0, 0, 0, 1, 1", "0, 0, 0, 1, 1, 1, 2", "1, 0, 0, 0, 1, 1"):
+        with pytest.raises(Exception, match="refl_probe_boxes"):
+            mi.load_dict({"type": "deferred", "refl_probe_boxes": bad})
+    with pytest.raises(Exception, match="ssr_fallback"):
+        mi.load_dict({"type": "deferred", "ssr_fallback": "sky"})
+    with pytest.raises(Exception, match="ssr_thickness"):
+        mi.load_dict({"type": "deferred", "ssr_thickness": 0.0})

@@ -34,15 +34,17 @@ scene changed in place through ``mi.traverse`` keeps the integrator's
 bake until the settings change.
 
 ``probes`` (specular; Lagarde & Zanuttini 2012,
-:mod:`shading.realtime.indirect.reflection`): one reflection probe, a cube
-map of the radiance past the first hit captured by ``path_ref`` at
-``refl_probe_center`` (default: the centre of ``probe_box`` or of the
-scene's bounds; ``refl_probe_spp`` paths a texel of ``refl_probe_res``^2
-a face), prefiltered into the split-sum levels, read along each shading
-point's reflection direction projected on the box proxy (``probe_box``,
-else the scene's bounds), through each material's split-sum specular.
-Outside the box it reads nothing.  Several probes blended by their
-influence volumes are not built: one probe, one box.
+:mod:`shading.realtime.indirect.reflection`): reflection probes, each a
+cube map of the radiance past the first hit captured by ``path_ref``
+(``refl_probe_spp`` paths a texel of ``refl_probe_res``^2 a face),
+prefiltered into the split-sum levels, read along each shading point's
+reflection direction projected on its box proxy, through each material's
+split-sum specular.  One probe per box of ``refl_probe_boxes`` (captured
+at its centre), the boxes also their influence volumes, blended where
+they overlap (``refl_probe_blend``); without boxes one probe over
+``probe_box`` (else the scene's bounds) captured at ``refl_probe_center``
+(default: the box's centre).  Outside every box they read nothing (the
+distant environment is the IBL's).
 
 ``ssr`` (specular; McGuire & Mara 2014,
 :mod:`shading.realtime.screen_space.ssr`): screen-space reflections.
@@ -124,13 +126,14 @@ class MonteCarlo(Off):
 
 
 class ReflectionProbes(Off):
-    """``probes`` (specular): one box-projected reflection probe
+    """``probes`` (specular): box-projected reflection probes
     (shading.realtime.indirect.reflection; module docstring)."""
     baked = True
 
     def key(self, s):
         return ("reflection", s.refl_probe_res, s.refl_probe_spp, s.refl_probe_center,
-                s.probe_box, s.prefilter_samples, s.indirect_max_depth, s.refl_probe_parallax)
+                s.probe_box, s.refl_probe_boxes, s.refl_probe_blend, s.prefilter_samples,
+                s.indirect_max_depth, s.refl_probe_parallax)
 
 
 class ScreenSpace(ReflectionProbes):
@@ -407,42 +410,78 @@ def bake(scene, s, cache: bool = True):
     return field, time.perf_counter() - t0, "baked"
 
 
-def reflection_box(scene, s):
-    """The reflection probe's box proxy (``probe_box``, else the scene's
-    bounds) and capture point (``refl_probe_center``, else the box's
-    centre), as 3-tuples."""
-    lo, hi = (tuple(float(x) for x in v) for v in probe_bounds(scene, s.probe_box))
-    c = s.refl_probe_center if s.refl_probe_center is not None else tuple(
-        0.5 * (a + b) for a, b in zip(lo, hi))
-    return lo, hi, tuple(float(x) for x in c)
+def reflection_boxes(scene, s):
+    """Each reflection probe's box proxy and capture point, as 3-tuples
+    (lo, hi, c): one per box of ``refl_probe_boxes``, captured at its
+    centre; without it one over ``probe_box`` (else the scene's bounds),
+    captured at ``refl_probe_center`` (else the box's centre)."""
+    if s.refl_probe_boxes is not None:
+        b = s.refl_probe_boxes
+        boxes = [(tuple(b[k:k + 3]), tuple(b[k + 3:k + 6])) for k in range(0, len(b), 6)]
+        centre = s.refl_probe_center if len(boxes) == 1 else None
+    else:
+        boxes = [tuple(tuple(float(x) for x in v) for v in probe_bounds(scene, s.probe_box))]
+        centre = s.refl_probe_center
+    out = []
+    for lo, hi in boxes:
+        c = centre if centre is not None else tuple(0.5 * (a + b) for a, b in zip(lo, hi))
+        out.append((tuple(float(x) for x in lo), tuple(float(x) for x in hi),
+                    tuple(float(x) for x in c)))
+    return out
+
+
+def reflection_blend(s, boxes) -> float:
+    """``refl_probe_blend``, -1 resolved: a tenth of the smallest side of
+    the boxes (0 for a flat box)."""
+    if s.refl_probe_blend >= 0:
+        return float(s.refl_probe_blend)
+    return 0.1 * min(min(b - a for a, b in zip(lo, hi)) for lo, hi, _ in boxes)
 
 
 def bake_reflection(scene, s, cache: bool = True):
-    """The ReflectionProbe of ``scene`` under settings ``s`` (its cube map
-    captured by path_ref at the capture point, ``refl_probe_spp`` paths a
-    texel of ``refl_probe_res``^2 a face, the radiance past the first hit:
+    """The reflection probes of ``scene`` under settings ``s``
+    (:func:`reflection_boxes`; each a cube map captured by path_ref at its
+    capture point, ``refl_probe_spp`` paths a texel of
+    ``refl_probe_res``^2 a face, the radiance past the first hit:
     :func:`radiance_past_first_hit`; prefiltered into the split-sum levels
-    with ``prefilter_samples``), the seconds spent and where it came from
-    (as :func:`bake`)."""
+    with ``prefilter_samples``) as a ReflectionProbeSet blended by
+    ``refl_probe_blend``, the seconds spent and where they came from (as
+    :func:`bake`: each probe is cached on its own, by its box and capture
+    point)."""
+    from plugins.common import ParameterError
+    from shading.realtime.indirect.reflection import ReflectionProbeSet
+    t0 = time.perf_counter()
+    boxes = reflection_boxes(scene, s)
+    for lo, hi, c in boxes:
+        if not all(a <= x <= b for a, x, b in zip(lo, c, hi)):
+            raise ParameterError("deferred: parameter 'refl_probe_center' = %s lies outside "
+                                 "the probe box [%s] - [%s]"
+                                 % tuple(", ".join("%g" % v for v in t) for t in (c, lo, hi)))
+    probes, sources = [], []
+    for lo, hi, c in boxes:
+        probe, source = _bake_one_reflection(scene, s, lo, hi, c, cache)
+        probes.append(probe)
+        sources.append(source)
+    source = "baked" if "baked" in sources else "disk"
+    return ReflectionProbeSet(probes, reflection_blend(s, boxes)), \
+        time.perf_counter() - t0, source
+
+
+def _bake_one_reflection(scene, s, lo, hi, c, cache):
+    """One ReflectionProbe (:func:`bake_reflection`) and 'disk' or 'baked'."""
+    from shading.arrays import backend
     from shading.realtime.ibl import cubemap as _cubemap
     from shading.realtime.indirect.reflection import ReflectionProbe
-    t0 = time.perf_counter()
-    lo, hi, c = reflection_box(scene, s)
-    if not all(a <= x <= b for a, x, b in zip(lo, c, hi)):
-        from plugins.common import ParameterError
-        raise ParameterError("deferred: parameter 'refl_probe_center' = %s lies outside the "
-                             "probe box [%s] - [%s]" % tuple(", ".join("%g" % v for v in t)
-                                                            for t in (c, lo, hi)))
-    path = cache_path(scene, ("reflection", SPECULAR[s.indirect_specular].key(s), lo, hi, c)) \
-        if cache else None
+    key = ("reflection", s.refl_probe_res, s.refl_probe_spp, s.prefilter_samples,
+           s.indirect_max_depth, lo, hi, c)
+    path = cache_path(scene, key) if cache else None
     z = _read(path)
     if z is not None and "levels" in z:
         try:
             levels = [z["level%d" % k] for k in range(int(z["levels"]))]
-            from shading.arrays import backend
             probe = ReflectionProbe(_cubemap.PrefilteredMap(levels, backend(mi.Float(0.0))),
                                     c, lo, hi, s.refl_probe_parallax)
-            return probe, time.perf_counter() - t0, "disk"
+            return probe, "disk"
         except (KeyError, ValueError):
             pass
     trace = tracer(scene, s.refl_probe_spp, s.indirect_max_depth)
@@ -457,8 +496,7 @@ def bake_reflection(scene, s, cache: bool = True):
     arrays = {"level%d" % k: lv for k, lv in enumerate(pref.levels)}
     arrays["levels"] = np.array(len(pref.levels))
     _write(path, arrays)
-    return ReflectionProbe(pref, c, lo, hi, s.refl_probe_parallax), \
-        time.perf_counter() - t0, "baked"
+    return ReflectionProbe(pref, c, lo, hi, s.refl_probe_parallax), "baked"
 
 
 def shade_reflection(g, si, probe):

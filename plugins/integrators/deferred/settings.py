@@ -119,6 +119,13 @@ OPTIONS = (
     Option("refl_probe_center", "numbers", None, "reflection probe: the capture point x, y, "
            "z (None: the centre of probe_box, the proxy its lookups are projected on)",
            count=3),
+    Option("refl_probe_boxes", "numbers", None, "reflection probes: one probe per box x0, y0, "
+           "z0, x1, y1, z1 (6 numbers a box), captured at its centre, projected on it and "
+           "blended by it as its influence volume (None: one probe over probe_box)",
+           count=6, repeat=True),
+    Option("refl_probe_blend", "float", -1.0, "reflection probes: distance inside a box over "
+           "which its weight ramps up where boxes overlap (scene units)", lo=0.0,
+           special=(-1.0,), allowed="-1 (a tenth of the smallest box side) or >= 0"),
     Option("refl_probe_parallax", "bool", True, "reflection probe: project the lookups on "
            "the box proxy (false: read it as a distant environment)"),
     Option("ssr_fallback", "choice", "probes", "ssr: where the march misses, the "
@@ -182,11 +189,17 @@ class DeferredSettings(_make_class()):
         """The settings of a Mitsuba Properties (unknown names and bad values
         are one-line ParameterErrors)."""
         values = read_options(PLUGIN, props, OPTIONS)
-        box = values["probe_box"]
-        if box is not None and not all(box[i] <= box[i + 3] for i in range(3)):
-            from plugins.common import ParameterError
-            raise ParameterError("%s: parameter 'probe_box' = %r needs x0 <= x1, y0 <= y1 "
-                                 "and z0 <= z1" % (PLUGIN, ", ".join("%g" % v for v in box)))
+        for name in ("probe_box", "refl_probe_boxes"):
+            boxes = values[name]
+            if boxes is None:
+                continue
+            for k in range(0, len(boxes), 6):
+                box = boxes[k:k + 6]
+                if not all(box[i] <= box[i + 3] for i in range(3)):
+                    from plugins.common import ParameterError
+                    raise ParameterError("%s: parameter '%s' = %r needs x0 <= x1, y0 <= y1 "
+                                         "and z0 <= z1 in each box"
+                                         % (PLUGIN, name, ", ".join("%g" % v for v in boxes)))
         if values["ao"] in ("ssao", "gtao") and values["ao_radius"] == -1.0:
             values["ao_radius"] = SCREEN_AO_RADIUS   # the screen-space methods need a radius
         return cls(**values)

@@ -95,3 +95,68 @@ class ReflectionProbe:
                 ok &= active
                 return dr.select(ok, probe.map.lookup(v, roughness, ok), 0.0)
         return _At()
+
+
+def influence_weight(p, lo, hi, blend):
+    """The weight of a probe whose influence volume is the box [lo, hi] at
+    the points ``p``: 0 outside, rising linearly from a tiny positive value
+    on the box's faces to 1 at ``blend`` (scene units) inside them (0: 1
+    everywhere inside).  :class:`ReflectionProbeSet` normalises the weights
+    of the volumes that contain a point, so the ramp only shapes the
+    transition where volumes overlap (the usual blending of game engines'
+    reflection probes: Unity's and Unreal's box volumes with a blend
+    distance)."""
+    m = backend(p)
+    inside = m.Bool(True)
+    depth = m.Float(float("inf"))
+    for a in range(3):
+        inside &= (p[a] >= lo[a]) & (p[a] <= hi[a])
+        depth = dr.minimum(depth, dr.minimum(p[a] - lo[a], hi[a] - p[a]))
+    if blend <= 0:
+        return dr.select(inside, 1.0, 0.0)
+    w = dr.clip(depth * (1.0 / blend), WEIGHT_MIN, 1.0)
+    return dr.select(inside & dr.isfinite(depth), w, 0.0)
+
+
+#: The weight of an influence volume on its own faces (> 0: a point on a
+#: face of a single volume still reads its probe fully after normalising).
+WEIGHT_MIN = 1e-4
+
+
+class ReflectionProbeSet:
+    """Several :class:`ReflectionProbe`, each over its box, blended by
+    their influence volumes (the boxes themselves, :func:`influence_weight`
+    with ``blend``): at a point inside one or more boxes, the probes'
+    lookups weighted by their normalised weights; outside every box,
+    nothing (the distant environment's light is the IBL's).  Reads like a
+    single probe (:meth:`at`)."""
+
+    def __init__(self, probes, blend: float = 0.0):
+        self.probes = list(probes)
+        if not self.probes:
+            raise ValueError("ReflectionProbeSet: needs at least one probe")
+        self.blend = float(blend)
+        if not np.isfinite(self.blend) or self.blend < 0:
+            raise ValueError("ReflectionProbeSet: blend must be finite and >= 0, got %r"
+                             % (blend,))
+
+    def at(self, p):
+        """The blended lookup at the shading points ``p`` (Array3f)."""
+        if len(self.probes) == 1:
+            return self.probes[0].at(p)
+        weights = [influence_weight(p, pr.lo, pr.hi, self.blend) for pr in self.probes]
+        total = weights[0]
+        for w in weights[1:]:
+            total = total + w
+        inv = dr.select(total > 0, dr.rcp(dr.select(total > 0, total, 1.0)), 0.0)
+        lookups = [pr.at(p) for pr in self.probes]
+
+        class _At:
+            def lookup(self, d, roughness, active=True):
+                out = None
+                for w, lk in zip(weights, lookups):
+                    on = (w > 0) & active
+                    v = lk.lookup(d, roughness, on) * dr.select(on, w * inv, 0.0)
+                    out = v if out is None else out + v
+                return out
+        return _At()

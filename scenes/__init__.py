@@ -43,6 +43,11 @@ baked sky):
                    other (indirect light, probes' leaks)
 ``mirror_room``    dict only: a closed Lambert room with a metal floor
                    (reflection probes: the room is their box proxy)
+``reflecting_floor`` dict only: a metal floor reflecting a Lambert wall and a
+                   thin panel standing before it, the camera tilted down by
+                   a chosen angle (screen-space reflections' failures)
+``contact_room``   dict only: a closed Lambert room, a cube floating a chosen
+                   gap over its floor (probes' missing contact occlusion)
 =================  ========================================================
 
 The builders need a Mitsuba variant to be set (they build transforms).
@@ -659,6 +664,86 @@ def mirror_room(res: Resolution = (48, 36), spp: int = 16, max_depth: int = 8,
     }
 
 
+def reflecting_floor(res: Resolution = (64, 48), spp: int = 16, max_depth: int = 8,
+                     roughness: float = 0.0, tilt: float = 0.0,
+                     panel_depth: float = 0.05) -> dict:
+    """A metal ``pbr`` floor (y = 0, of ``roughness``) before a Lambert wall
+    (z = -1, up to y = 1.2), a thin red Lambert panel (1.6 wide, 0.4 high,
+    ``panel_depth`` deep) floating 0.35 over the floor 0.5 before the wall,
+    lit by a point light; no environment.  The camera at (0, 0.7, 3) looks at
+    the wall's foot raised by 0.4 and tilted down by ``tilt`` degrees: at 0
+    the whole wall is on screen, so every reflection the floor shows is;
+    tilted, the wall's top and then the panel's leave the screen (the
+    off-screen failure of screen-space reflections).  The floor's
+    reflections that pass under the panel meet the wall where the camera
+    sees the panel: in the depth buffer they pass behind it (the
+    thickness failure: a thick slab takes them for the panel, a thin one
+    loses them).  Dict only (a failure-map scene)."""
+    import math
+    mi = _mi()
+    T = mi.ScalarTransform4f
+    if not 0.0 < float(panel_depth) < 0.5:
+        raise ValueError("reflecting_floor: panel_depth must be in (0, 0.5), got %r"
+                         % (panel_depth,))
+    origin = [0.0, 0.7, 3.0]
+    pitch = math.atan2(0.4 - 0.7, 3.0 - (-1.0)) - math.radians(float(tilt))
+    target = [0.0, 0.7 + math.sin(pitch) * 4.0, 3.0 - math.cos(pitch) * 4.0]
+    sensor = _sensor(origin, target, [0, 1, 0], 50.0, res, spp)
+    sensor["film"]["rfilter"] = {"type": "box"}
+    dz = float(panel_depth)
+    return {
+        "type": "scene",
+        "integrator": _integrator(max_depth),
+        "sensor": sensor,
+        "floor": {"type": "rectangle", "to_world": T().rotate([1, 0, 0], -90).scale(3),
+                  "bsdf": _pbr(0.9, 1.0, roughness)},
+        "wall": {"type": "rectangle", "to_world": T().translate([0, 0.6, -1]).scale(
+            [3, 0.6, 1]), "bsdf": _lambert(0.7)},
+        "panel": {"type": "cube", "to_world": T().translate([0.2, 0.55, -0.5]).scale(
+            [0.8, 0.2, dz / 2]), "bsdf": _lambert((0.8, 0.15, 0.1))},
+        "light": {"type": "point", "position": [-0.6, 0.25, 1.2], "intensity": _rgb(2.0)},
+    }
+
+
+def contact_room(res: Resolution = (48, 36), spp: int = 16, max_depth: int = 8,
+                 gap: float = 0.0) -> dict:
+    """A closed Lambert room [-1, 1] x [0, 2] x [-1, 1] (albedo 0.7, a
+    white floor), a 0.6 x 0.6 ``area_light`` under its ceiling, and a grey
+    cube of side 0.6 floating ``gap`` over the floor's centre; the camera
+    looks down at the cube and the floor around it.  Most of the floor's
+    light under and around the cube is indirect, and its occlusion by the
+    cube varies over distances of the gap: what a probe grid coarser than
+    the gap cannot resolve.  Dict only (a failure-map scene)."""
+    mi = _mi()
+    T = mi.ScalarTransform4f
+    if not 0.0 <= float(gap) <= 1.0:
+        raise ValueError("contact_room: gap must be in [0, 1], got %r" % (gap,))
+    sensor = _sensor([0.0, 1.6, 0.95], [0, 0.1, -0.1], [0, 1, 0], 60.0, res, spp)
+    sensor["film"]["rfilter"] = {"type": "box"}
+    wall = _lambert(0.7)
+    return {
+        "type": "scene",
+        "integrator": _integrator(max_depth),
+        "sensor": sensor,
+        "floor": {"type": "rectangle", "to_world": T().rotate([1, 0, 0], -90),
+                  "bsdf": _lambert(0.8)},
+        "ceiling": {"type": "rectangle", "to_world": T().translate([0, 2, 0]).rotate(
+            [1, 0, 0], 90), "bsdf": wall},
+        "back": {"type": "rectangle", "to_world": T().translate([0, 1, -1]), "bsdf": wall},
+        "front": {"type": "rectangle", "to_world": T().translate([0, 1, 1]).rotate(
+            [0, 1, 0], 180), "bsdf": wall},
+        "left": {"type": "rectangle", "to_world": T().translate([-1, 1, 0]).rotate(
+            [0, 1, 0], 90), "bsdf": _lambert((0.8, 0.3, 0.2))},
+        "right": {"type": "rectangle", "to_world": T().translate([1, 1, 0]).rotate(
+            [0, 1, 0], -90), "bsdf": _lambert((0.2, 0.6, 0.3))},
+        "cube": {"type": "cube", "to_world": T().translate([0, float(gap) + 0.3, 0]).scale(
+            0.3), "bsdf": _lambert(0.5)},
+        "light": {"type": "rectangle", "to_world": T().translate([0, 1.99, 0]).rotate(
+            [1, 0, 0], 90).scale(0.3), "bsdf": _lambert(0.0),
+                  "emitter": {"type": "area_light", "radiance": _rgb(15.0)}},
+    }
+
+
 # ---------------------------------------------------------------------------
 # Image-based lighting: ibl_grid, grazing_floor
 # ---------------------------------------------------------------------------
@@ -890,6 +975,8 @@ DICT_ONLY: Dict[str, Callable[..., dict]] = {
     "fit_sphere": fit_sphere,
     "two_rooms": two_rooms,
     "mirror_room": mirror_room,
+    "reflecting_floor": reflecting_floor,
+    "contact_room": contact_room,
 }
 
 

@@ -12,7 +12,15 @@ the physics fixes:
   the box-projected lookup is right wherever the probe was captured (rel.
   L1 against mc 0.20 at the centre, 0.28 near a corner, mostly mc's own
   noise 0.12 at 'tiny'), the distant one is not even at the centre (0.53:
-  the floor seen is far from it)."""
+  the floor seen is far from it);
+- screen-space reflections of a mirror floor: with the whole reflected
+  wall on the screen they give most of mc's reflection (0.83 of it
+  measured at 'tiny'), with the camera tilted down 20 deg a small part
+  (0.21); the reflection probe behind them fills the rest (rel. L1 0.84
+  -> 0.54);
+- irradiance probes 2 apart in a room 2 wide miss the indirect light's
+  variation that probes 0.5 apart catch (rel. L1 against mc 0.83 against
+  0.16 measured)."""
 from __future__ import annotations
 
 import os
@@ -37,9 +45,16 @@ def test_tiny_map_runs_and_is_finite(maps, tmp_path):
             assert g.shape == shape and np.all(np.isfinite(g)) and np.all(g >= 0), (vis, q, g)
         assert np.all(m[vis]["lit"] > 0.05)
     figs = indirect_maps.all_figures(maps, str(tmp_path))
-    assert len(figs) == 2 and all(os.path.getsize(p) > 1000 for p in figs.values())
+    assert len(figs) == 4 and all(os.path.getsize(p) > 1000 for p in figs.values())
     text = indirect_maps.report_section(maps, str(tmp_path))
     assert "probe leak" in text and "parallax" in text and "nan" not in text.lower()
+    assert "screen-space reflections" in text and "contact" in text
+    for key, shape in (("ssr", ("thickness", "tilts")), ("contact", ("spacings", "gaps"))):
+        m = maps[key]
+        for grid in ([m[f] for f in indirect_maps.SSR_FALLBACK] if key == "ssr"
+                     else [m["error"]]):
+            assert grid.shape == tuple(len(m[a]) for a in shape)
+            assert np.all(np.isfinite(grid)) and np.all(grid >= 0)
     p = maps["parallax"]
     for key in ("projected", "distant"):
         assert p[key].shape == (len(p["offsets"]), len(p["roughness"]))
@@ -64,3 +79,17 @@ def test_box_projection_fixes_the_parallax(maps):
     p = maps["parallax"]
     assert np.all(p["projected"] < 0.35), p["projected"]
     assert np.all(p["distant"] > 1.5 * p["projected"]), (p["distant"], p["projected"])
+
+
+def test_ssr_fails_off_screen_and_the_probe_fills_in(maps):
+    q = maps["ssr"]
+    assert q["onscreen"][0] > 0.75, q["onscreen"]
+    assert q["onscreen"][-1] < 0.3, q["onscreen"]
+    assert np.all(q["probes"][:, -1] < 0.75 * q["environment"][:, -1]), q
+
+
+def test_coarse_probes_miss_the_contact(maps):
+    c = maps["contact"]
+    fine, coarse = indirect_maps.CONTACT_SPACINGS["tiny"]
+    assert c["spacings"] == (fine, coarse)
+    assert np.all(c["error"][1] > 1.3 * c["error"][0]), c["error"]

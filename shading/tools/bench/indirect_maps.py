@@ -29,11 +29,28 @@ difference's rel. L1 / 2).  The room is the probe's box: the projected
 lookup is right wherever the capture point is, the distant one only at
 the centre and for rough floors.
 
+The screen-space reflection map (:func:`ssr_map`): ``scenes.reflecting_floor``,
+a mirror floor reflecting a Lambert wall and a thin panel standing before
+it (``SSR_PANEL`` deep), the camera tilted down (columns: the wall's top
+and then the panel's leave the screen) over ``ssr_thickness`` (rows: the
+slab behind the depth buffer; the panel is thinner than the thick ones);
+``error``: rel. L1 of the floor's indirect specular light against mc's,
+with ``ssr_fallback`` = environment (what the screen alone gives: the
+off-screen failure) and = probes (the reflection probe fills it).
+
+The contact map (:func:`contact_map`): ``scenes.contact_room``, a cube
+floating a gap over a floor in a closed room (columns: the gap), lit by
+``deferred``'s irradiance probes at a spacing (rows); ``error``: rel. L1
+of the indirect diffuse light (the frame minus the frame without it)
+against mc's (``indirect_diffuse = mc``), over the image: probes coarser
+than the gap cannot see the occlusion between the cube and the floor.
+
 References (the techniques measured; the maps implement none of them):
 Majercik, Guertin, Nowrouzezahrai & McGuire 2019, "Dynamic Diffuse Global
 Illumination with Ray-Traced Irradiance Fields", JCGT 8(2), Sec. 4-5;
 Lagarde & Zanuttini 2012, "Local Image-based Lighting With
-Parallax-corrected Cubemaps", SIGGRAPH talk.
+Parallax-corrected Cubemaps", SIGGRAPH talk; McGuire & Mara 2014,
+"Efficient GPU Screen-Space Ray Tracing", JCGT 3(4).
 """
 from __future__ import annotations
 
@@ -66,6 +83,23 @@ PX_IMAGE = {"full": (48, 36), "quick": (32, 24), "tiny": (24, 18)}
 PX_MC_SPP = {"full": 512, "quick": 256, "tiny": 128}
 CORNER = (0.9, 1.8, 0.9)
 CENTRE = (0.0, 1.0, 0.0)
+
+#: The SSR map: camera tilt (degrees down), ssr_thickness, the panel's
+#: depth, image, mc spp, the fallback probe's resolution.
+TILTS = {"full": (0.0, 5.0, 10.0, 15.0, 20.0), "quick": (0.0, 10.0, 20.0), "tiny": (0.0, 20.0)}
+SSR_THICKNESS = {"full": (0.005, 0.02, 0.08, 0.3, 1.0), "quick": (0.01, 0.08, 0.5),
+                 "tiny": (0.02, 0.5)}
+SSR_PANEL = 0.05
+SSR_IMAGE = {"full": (64, 48), "quick": (48, 36), "tiny": (24, 18)}
+SSR_MC_SPP = {"full": 128, "quick": 64, "tiny": 16}
+SSR_FALLBACK = ("environment", "probes")
+
+#: The contact map: the cube's gap over the floor, probe spacing, image,
+#: mc spp (twice, for its noise).
+GAPS = {"full": (0.0, 0.05, 0.15, 0.4), "quick": (0.0, 0.1, 0.4), "tiny": (0.0, 0.4)}
+CONTACT_SPACINGS = {"full": (0.2, 0.4, 0.8, 2.0), "quick": (0.25, 0.5, 2.0), "tiny": (0.5, 2.0)}
+CONTACT_IMAGE = {"full": (48, 36), "quick": (32, 24), "tiny": (16, 12)}
+CONTACT_MC_SPP = {"full": 512, "quick": 256, "tiny": 32}
 
 
 def _mi():
@@ -161,13 +195,88 @@ def parallax_map(mode: str = "quick", offsets=None, roughness=None) -> dict:
     return out
 
 
+def ssr_map(mode: str = "quick", tilts=None, thicknesses=None) -> dict:
+    """Screen-space reflections' error over thickness x camera tilt, alone
+    and over the reflection probe (module docstring)."""
+    import scenes
+    mi = _mi()
+    tilts = tuple(tilts if tilts is not None else TILTS[mode])
+    thick = tuple(thicknesses if thicknesses is not None else SSR_THICKNESS[mode])
+    res = SSR_IMAGE[mode]
+    out = {"name": "screen-space reflections", "mode": mode, "tilts": tilts,
+           "thickness": thick, "image": res, "mc_spp": SSR_MC_SPP[mode], "panel": SSR_PANEL}
+    err = {f: np.zeros((len(thick), len(tilts))) for f in SSR_FALLBACK}
+    onscreen = np.zeros(len(tilts))
+
+    def render(integ, tilt, spp):
+        d = scenes.reflecting_floor(res=res, tilt=tilt, panel_depth=SSR_PANEL)
+        d["integrator"] = integ
+        return np.array(mi.render(mi.load_dict(d), spp=spp, seed=SEED), dtype=np.float64)
+    base = {"type": "deferred"}
+    for j, tilt in enumerate(tilts):
+        direct = render(base, tilt, 4)
+        ref = render(dict(base, indirect_specular="mc"), tilt, SSR_MC_SPP[mode]) - direct
+        scale = max(float(np.abs(ref).sum()), 1e-12)
+        for i, t in enumerate(thick):
+            for f in SSR_FALLBACK:
+                img = render(dict(base, indirect_specular="ssr", ssr_fallback=f,
+                                  ssr_thickness=float(t), refl_probe_res=16,
+                                  refl_probe_spp=4), tilt, 4) - direct
+                err[f][i, j] = float(np.abs(img - ref).sum()) / scale
+                if f == "environment" and i == 0:
+                    onscreen[j] = float(img.sum()) / max(float(ref.sum()), 1e-12)
+    out.update({f: err[f] for f in SSR_FALLBACK})
+    out["onscreen"] = onscreen
+    return out
+
+
+def contact_map(mode: str = "quick", spacings=None, gaps=None) -> dict:
+    """The irradiance probes' error near a contact over spacing x gap
+    (module docstring)."""
+    import scenes
+    mi = _mi()
+    spacings = tuple(spacings if spacings is not None else CONTACT_SPACINGS[mode])
+    gaps = tuple(gaps if gaps is not None else GAPS[mode])
+    res = CONTACT_IMAGE[mode]
+    out = {"name": "probe contact occlusion", "mode": mode, "spacings": spacings,
+           "gaps": gaps, "image": res, "mc_spp": CONTACT_MC_SPP[mode],
+           "probe_spp": PROBE_SPP[mode], "quadrature": QUADRATURE[mode]}
+    err = np.zeros((len(spacings), len(gaps)))
+    noise = np.zeros(len(gaps))
+
+    def render(integ, gap, spp, seed=SEED):
+        d = scenes.contact_room(res=res, gap=gap)
+        d["integrator"] = integ
+        return np.array(mi.render(mi.load_dict(d), spp=spp, seed=seed), dtype=np.float64)
+    base = {"type": "deferred"}
+    for j, gap in enumerate(gaps):
+        direct = render(base, gap, 4)
+        mc = [render(dict(base, indirect_diffuse="mc"), gap, CONTACT_MC_SPP[mode], SEED + k)
+              - render(base, gap, CONTACT_MC_SPP[mode], SEED + k) for k in (1, 2)]
+        ref = 0.5 * (mc[0] + mc[1])
+        scale = max(float(np.abs(ref).sum()), 1e-12)
+        noise[j] = 0.5 * float(np.abs(mc[0] - mc[1]).sum()) / scale
+        for i, sp in enumerate(spacings):
+            img = render(dict(base, indirect_diffuse="probes", probe_spacing=float(sp),
+                              probe_spp=PROBE_SPP[mode], probe_quadrature=QUADRATURE[mode]),
+                         gap, 4) - direct
+            err[i, j] = float(np.abs(img - ref).sum()) / scale
+    out["error"], out["noise"] = err, noise
+    return out
+
+
 def run_indirect_maps(mode: str = "quick", progress: bool = True) -> dict:
     """Every indirect-light map at ``mode``: the probes' leak, the
-    reflection probe's parallax."""
+    reflection probe's parallax, the screen-space reflections' failures,
+    the probes' missing contact occlusion."""
     out = {"mode": mode, "seconds": {}}
     for key, what, fn in (("leak", "probe leak, spacing x wall thickness", leak_map),
                           ("parallax", "reflection probe, capture offset x roughness",
-                           parallax_map)):
+                           parallax_map),
+                          ("ssr", "screen-space reflections, thickness x camera tilt",
+                           ssr_map),
+                          ("contact", "probe contact occlusion, spacing x gap",
+                           contact_map)):
         if progress:
             print("indirect maps: %s" % what, flush=True)
         t0 = time.perf_counter()
@@ -222,6 +331,30 @@ def heatmap_parallax(m: dict, path: str) -> str:
         path, 1e-3)
 
 
+def heatmap_ssr(m: dict, path: str) -> str:
+    """One panel per ssr_fallback: rel. L1 against mc, rows thickness,
+    columns camera tilt."""
+    return _log_panels(
+        [("ssr_fallback = %s: rel. L1 vs mc (log10 colour)" % f, m[f]) for f in SSR_FALLBACK],
+        ["%g" % t for t in m["tilts"]], ["%g" % t for t in m["thickness"]],
+        "camera tilt down (deg)", "ssr_thickness",
+        "%s (%d x %d px; panel %g deep; on-screen share of the reflection: %s)"
+        % (m["name"], m["image"][0], m["image"][1], m["panel"],
+           ", ".join("%.2f" % v for v in m["onscreen"])), path, 1e-2)
+
+
+def heatmap_contact(m: dict, path: str) -> str:
+    """Rel. L1 of the probes' indirect diffuse against mc, rows spacing,
+    columns gap."""
+    return _log_panels(
+        [("indirect_diffuse = probes: rel. L1 vs mc (log10 colour)", m["error"])],
+        ["%g" % g for g in m["gaps"]], ["%g" % s for s in m["spacings"]],
+        "gap between cube and floor", "probe spacing",
+        "%s (%d x %d px; mc noise %s)" % (m["name"], m["image"][0], m["image"][1],
+                                         ", ".join("%.3f" % n for n in m["noise"])),
+        path, 1e-2)
+
+
 def all_figures(maps: dict, fig_dir: str) -> Dict[str, str]:
     """PNG per map in ``fig_dir`` (indirect_*.png); stored in maps['figures']."""
     os.makedirs(fig_dir, exist_ok=True)
@@ -232,6 +365,12 @@ def all_figures(maps: dict, fig_dir: str) -> Dict[str, str]:
     m = maps.get("parallax")
     if m:
         out[m["name"]] = heatmap_parallax(m, os.path.join(fig_dir, "indirect_parallax.png"))
+    m = maps.get("ssr")
+    if m:
+        out[m["name"]] = heatmap_ssr(m, os.path.join(fig_dir, "indirect_ssr.png"))
+    m = maps.get("contact")
+    if m:
+        out[m["name"]] = heatmap_contact(m, os.path.join(fig_dir, "indirect_contact.png"))
     maps["figures"] = out
     return out
 
@@ -274,5 +413,35 @@ def report_section(maps: dict, out_dir: str) -> str:
             ("%g" % o, ["%.3f / %.3f" % (p["projected"][i, j], p["distant"][i, j])
                         for j in range(len(p["roughness"]))])
             for i, o in enumerate(p["offsets"])])
+        L.append("")
+    q = maps.get("ssr")
+    if q:
+        L.append("### %s\n" % q["name"])
+        L.append(figure_link(figs, q["name"], out_dir))
+        L.append("`scenes.reflecting_floor` (%d x %d px): a mirror floor reflecting a wall and "
+                 "a panel %g deep floating before it; the floor's indirect specular light by "
+                 "`indirect_specular = ssr` against mc (%d spp), as the camera tilts down "
+                 "(columns; the share of mc's reflection the screen alone gives: %s) over "
+                 "`ssr_thickness` (rows). Cells: rel. L1 with `ssr_fallback` = environment / "
+                 "probes.\n" % (q["image"][0], q["image"][1], q["panel"], q["mc_spp"],
+                                 ", ".join("%.2f" % v for v in q["onscreen"])))
+        L += markdown_table("thickness \\ tilt", ["%g" % t for t in q["tilts"]], [
+            ("%g" % t, ["%.3f / %.3f" % (q["environment"][i, j], q["probes"][i, j])
+                        for j in range(len(q["tilts"]))])
+            for i, t in enumerate(q["thickness"])])
+        L.append("")
+    c = maps.get("contact")
+    if c:
+        L.append("### %s\n" % c["name"])
+        L.append(figure_link(figs, c["name"], out_dir))
+        L.append("`scenes.contact_room` (%d x %d px): a cube floating a gap (columns) over "
+                 "the floor of a closed room; the indirect diffuse light by irradiance probes "
+                 "at a spacing (rows; bake %d x %d^2 rays x %d paths a probe) against mc "
+                 "(%d spp, twice; its noise: %s). Cells: rel. L1.\n"
+                 % (c["image"][0], c["image"][1], 8, c["quadrature"], c["probe_spp"],
+                    c["mc_spp"], ", ".join("%.3f" % n for n in c["noise"])))
+        L += markdown_table("spacing \\ gap", ["%g" % g for g in c["gaps"]], [
+            ("%g" % sp, ["%.3f" % c["error"][i, j] for j in range(len(c["gaps"]))])
+            for i, sp in enumerate(c["spacings"])])
         L.append("")
     return "\n".join(L)

@@ -14,7 +14,8 @@ with one method chosen per part, or a path tracer.  This family's methods
 - ``frame_deferred_middle_probes``, ``frame_deferred_best_probes``: the
   same with irradiance probes for the indirect diffuse light (a quick
   bake and the default one; best adds the reflection probe for the
-  indirect specular light); ``frame_deferred_best_mc``: the best direct
+  indirect specular light; best_ssr screen-space reflections over that
+  probe); ``frame_deferred_best_mc``: the best direct
   parts with ``path_ref``'s estimator past the first hit for the indirect
   diffuse and specular light, the exact end of the scale for the indirect
   terms.  The probes' bake is timed apart (``precompute_s``, with the
@@ -95,6 +96,7 @@ COMBOS.update({
     "middle_probes": dict(COMBOS["middle"], indirect_diffuse="probes", probe_spp=4,
                           probe_quadrature=4),
     "best_probes": dict(COMBOS["best"], indirect_diffuse="probes", indirect_specular="probes"),
+    "best_ssr": dict(COMBOS["best"], indirect_diffuse="probes", indirect_specular="ssr"),
     "best_mc": dict(COMBOS["best"], indirect_diffuse="mc", indirect_specular="mc"),
 })
 

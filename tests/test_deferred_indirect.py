@@ -67,6 +67,37 @@ def test_closed_sphere_mc_is_Le_over_one_minus_rho(rho):
     assert np.allclose(img, 1.0 + rho, rtol=1e-5)
 
 
+def test_closed_box_with_the_default_grid():
+    """The same identity inside a closed cube (the room's walls are the
+    scene's bounds, which the default grid divides into 8^3 cells), seen
+    into a corner where floor and walls meet.  The direct term is mc's
+    noisy estimate of the cube's light (area = mc); the probes' term is
+    the frame minus the direct-only frame of the same seed (the lookup
+    draws no random numbers), rho^2 L_e / (1 - rho) = 0.5 in every pixel
+    within 2 % (the bake's noise: 1 % measured).  A grid whose outer
+    probes stood on the walls saw half of each such probe's sphere behind
+    the wall: the floor and the walls next to them came out dark
+    (cornell_pbr lost 30 % of its light along its walls' feet that way)."""
+    rho = 0.5
+
+    def frame(**indirect):
+        return np.array(mi.render(mi.load_dict({
+            "type": "scene",
+            "integrator": dict({"type": "deferred", "area": "mc"}, **indirect),
+            "sensor": {"type": "perspective", "fov": 70,
+                       "to_world": mi.ScalarTransform4f().look_at([0.5, 0.5, 0.5], [-1, -1, -1],
+                                                                  [0, 1, 0]),
+                       "film": {"type": "hdrfilm", "width": 12, "height": 12,
+                                "rfilter": {"type": "box"}},
+                       "sampler": {"type": "independent", "sample_count": 4}},
+            "room": {"type": "cube", "flip_normals": True,
+                     "bsdf": {"type": "lambert", "reflectance": rho},
+                     "emitter": {"type": "area_light", "radiance": 1.0}}}), spp=4, seed=2))
+    term = frame(indirect_diffuse="probes", indirect_max_depth=64) - frame()
+    want = rho * rho / (1.0 - rho)
+    assert np.all(np.abs(term / want - 1) < 0.02), (term.min(), term.max())
+
+
 def _glossy_room(integrator):
     """An open box (floor a rough conductor, walls diffuse) under a
     rectangle light: most of the light on the walls comes off the glossy
@@ -137,9 +168,10 @@ def test_probe_grid_and_box():
 
 
 def test_probes_on_the_wall_and_inside_it():
-    """Spacing 1 puts probes on the sphere (|p| = 2) and outside it: the
-    outside ones see back faces and are switched off; those on the wall
-    see half the room, and the frame is 1 % dark near them."""
+    """Spacing 1 over the sphere's bounds [-2, 2]^3 puts probes at the
+    cells' centres +-0.5, +-1.5: the 8 corner ones (|p| = 2.6) and the 24
+    next to them (|p| = 2.18) lie outside the sphere, see back faces and
+    are switched off; points near them read the probes inside."""
     img = _render({"type": "deferred", "area": "mc", "indirect_diffuse": "probes",
                    "probe_spp": 4, "probe_spacing": 1.0}, 0.5)
     assert img.mean() == pytest.approx(2.0, rel=0.02)

@@ -40,16 +40,20 @@ def test_uniform_sh_is_pi_L():
 
 
 def test_grid_positions_and_spacing():
+    """Probes at the cells' centres: by hand for a 3 x 2 x 4 division of
+    [-1, 1] x [0, 1.5] x [-2, 2] (cells 2/3, 0.75, 1 wide)."""
     pos = GRID.positions()
     assert pos.shape == (24, 3)
-    np.testing.assert_allclose(pos[0], (-1, 0, -2))
-    np.testing.assert_allclose(pos[1], (0, 0, -2))                   # x fastest
-    np.testing.assert_allclose(pos[3], (-1, 1.5, -2))                # then y
-    np.testing.assert_allclose(pos[6], (-1, 0, -2 + 4 / 3))          # then z
-    np.testing.assert_allclose(GRID.spacing(), (1.0, 1.5, 4 / 3))
-    assert GRID.min_spacing() == pytest.approx(1.0)
+    np.testing.assert_allclose(pos[0], (-2 / 3, 0.375, -1.5))
+    np.testing.assert_allclose(pos[1], (0, 0.375, -1.5), atol=1e-12)  # x fastest
+    np.testing.assert_allclose(pos[3], (-2 / 3, 1.125, -1.5))          # then y
+    np.testing.assert_allclose(pos[6], (-2 / 3, 0.375, -0.5))          # then z
+    np.testing.assert_allclose(pos[-1], (2 / 3, 1.125, 1.5))
+    np.testing.assert_allclose(GRID.spacing(), (2 / 3, 0.75, 1.0))
+    assert GRID.min_spacing() == pytest.approx(2 / 3)
     g = P.probe_grid((0, 0, 0), (2, 1, 0), spacing=0.5)
-    assert g.counts == (5, 3, 1)
+    assert g.counts == (4, 2, 1)
+    np.testing.assert_allclose(g.positions()[[0, -1]], [(0.25, 0.25, 0), (1.75, 0.75, 0)])
     with pytest.raises(ValueError, match="counts or spacing"):
         P.probe_grid((0, 0, 0), (1, 1, 1))
 
@@ -72,22 +76,23 @@ def test_agreeing_probes_give_their_value_whatever_the_weights():
 def test_trilinear_reproduces_a_linear_field():
     """Probe i holds a uniform radiance a.x_i + b: without the back-face
     and visibility weights (and no bias) E(p) = pi (a.p + b) inside the
-    grid, the trilinear interpolation's exactness on linear functions."""
+    the probes' hull, the trilinear interpolation's exactness on linear
+    functions."""
     rng = np.random.default_rng(3)
     a, b = np.array([0.2, -0.1, 0.05]), 0.6
     lum = GRID.positions() @ a + b
     coeffs = np.stack([_uniform_sh([x, x, x]) for x in lum])
     field = P.ProbeField(GRID, coeffs, like=L)
-    pts = rng.uniform((-1, 0, -2), (1, 1.5, 2), (50, 3))
+    pts = rng.uniform((-2 / 3, 0.375, -1.5), (2 / 3, 1.125, 1.5), (50, 3))
     e = np.array(field.irradiance(_vec(pts), _vec(_unit(rng, 50)), backface=False,
                                   normal_bias=0.0))
     np.testing.assert_allclose(e[0], np.pi * (pts @ a + b), rtol=1e-5, atol=1e-6)
     # the self-shadow bias moves the query point by (0.06 n + 0.24 v) s,
-    # s = 1 the smallest spacing (Majercik et al. 2021)
-    inner = rng.uniform((-0.6, 0.4, -1.5), (0.6, 1.1, 1.5), (40, 3))
+    # s = 2/3 the smallest spacing (Majercik et al. 2021): at most 0.2
+    inner = rng.uniform((-0.45, 0.58, -1.25), (0.45, 0.92, 1.25), (40, 3))
     n, v = _unit(rng, 40), _unit(rng, 40)
     e = np.array(field.irradiance(_vec(inner), _vec(n), _vec(v), backface=False))
-    q = inner + P.NORMAL_BIAS * n + P.VIEW_BIAS * v
+    q = inner + (P.NORMAL_BIAS * n + P.VIEW_BIAS * v) * GRID.min_spacing()
     np.testing.assert_allclose(e[0], np.pi * (q @ a + b), rtol=1e-5, atol=1e-6)
     # ...and at a probe itself, that probe's value
     e0 = np.array(field.irradiance(_vec(GRID.positions()[5:6]), _vec([[0, 0, 1]]),
@@ -117,7 +122,8 @@ def test_a_recorded_wall_cuts_the_leaking_probe():
     E = pi (0.6 x 1 + 0.4 x 0.1) (both back-face weights are 0.45); with
     it, it is hidden (its distance to the biased point exceeds the wall's,
     no variance) and the point gets the dark probe's pi x 0.1."""
-    grid = P.ProbeGrid((0, 0, 0), (1, 0, 0), (2, 1, 1))
+    grid = P.ProbeGrid((-0.5, 0, 0), (1.5, 0, 0), (2, 1, 1))     # probes at x = 0, 1
+    np.testing.assert_allclose(grid.positions(), [(0, 0, 0), (1, 0, 0)])
     bright, dark = _uniform_sh([1, 1, 1]), _uniform_sh([0.1, 0.1, 0.1])
     res = 8
     dirs = P.octahedral_texel_directions(res)
@@ -131,6 +137,21 @@ def test_a_recorded_wall_cuts_the_leaking_probe():
     cut = np.array(field.irradiance(p, n, visibility=True))[0, 0]
     assert leak == pytest.approx(np.pi * (0.6 + 0.4 * 0.1), rel=1e-4)
     assert cut == pytest.approx(0.1 * np.pi, rel=1e-3)
+
+
+def test_a_point_every_probe_hides_gets_their_mean_not_black():
+    """Both probes record a surface 0.01 away in every direction (no
+    variance): the point at x = 0.4 is hidden from both.  Their weights
+    are floored alike (Majercik et al. 2019's shader), so it gets the
+    trilinear mean pi (0.6 x 1 + 0.4 x 0.1), not 0."""
+    grid = P.ProbeGrid((-0.5, 0, 0), (1.5, 0, 0), (2, 1, 1))
+    res = 4
+    mom = np.zeros((2, res, res, 2))
+    mom[..., 0], mom[..., 1] = 0.01, 0.01 ** 2
+    field = P.ProbeField(grid, np.stack([_uniform_sh([1, 1, 1]), _uniform_sh([0.1] * 3)]),
+                         mom, like=L)
+    e = np.array(field.irradiance(_vec([[0.4, 0, 0]]), _vec([[0, 1, 0]])))[0, 0]
+    assert e == pytest.approx(np.pi * (0.6 + 0.4 * 0.1), rel=1e-4)
 
 
 def test_octahedral_map_round_trip():

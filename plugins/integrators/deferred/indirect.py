@@ -17,9 +17,10 @@ along directions that escape to the environment (the environment's light
 is the IBL's): :func:`radiance_past_first_hit`.
 
 ``probes`` (diffuse; Majercik et al. 2019, :mod:`shading.realtime.indirect.probes`):
-a grid over the scene's bounds (or ``probe_box``), ``probe_spacing``
-apart (-1: 8 probes along the longest axis) or ``probe_grid`` = nx, ny, nz
-probes, each baked by ``path_ref`` (``probe_spp`` paths
+a grid over the scene's bounds (or ``probe_box``) of cells
+``probe_spacing`` wide (-1: 8 along the longest axis) or ``probe_grid`` =
+nx, ny, nz cells, a probe at each cell's centre (none on the box's faces,
+the walls of a room), each baked by ``path_ref`` (``probe_spp`` paths
 per ray of the sphere quadrature, ``indirect_max_depth``), SH of order
 ``probe_sh_order``, interpolated with the back-face weight and, with
 ``probe_visibility`` = chebyshev, the distance-moment test against
@@ -237,14 +238,14 @@ def probe_bounds(scene, box=None):
 
 def probe_grid(scene, spacing: float, counts=None, box=None) -> _probes.ProbeGrid:
     """The probe grid over :func:`probe_bounds`: ``counts`` (nx, ny, nz)
-    probes, or probes ``spacing`` apart (-1: AUTO_PROBES along the longest
-    axis)."""
+    cells, or cells ``spacing`` wide (-1: AUTO_PROBES along the longest
+    axis), a probe at each one's centre."""
     lo, hi = probe_bounds(scene, box)
     if counts is not None:
         return _probes.probe_grid(lo, hi, counts=tuple(int(c) for c in counts))
     if spacing <= 0:
         longest = float(np.max(hi - lo))
-        spacing = longest / (AUTO_PROBES - 1) if longest > 0 else 1.0
+        spacing = longest / AUTO_PROBES if longest > 0 else 1.0
     return _probes.probe_grid(lo, hi, spacing=spacing)
 
 

@@ -99,12 +99,12 @@ OPTIONS = (
     Option("indirect_max_depth", "int", -1, "probes' bake and mc: path_ref's max_depth "
            "from the shading point", lo=2, special=(-1,),
            allowed="-1 (unbounded, Russian roulette) or >= 2"),
-    Option("probe_spacing", "float", -1.0, "probes: grid spacing over the scene's bounds "
-           "(scene units)", lo=0.0, lo_open=True, special=(-1.0,),
+    Option("probe_spacing", "float", -1.0, "probes: size of the grid's cells over the "
+           "scene's bounds, a probe at each cell's centre (scene units)", lo=0.0, lo_open=True, special=(-1.0,),
            allowed="-1 (auto: %d probes along the longest axis) or > 0"
            % _indirect.AUTO_PROBES),
-    Option("probe_grid", "numbers", None, "probes: nx, ny, nz probes over the box instead "
-           "of probe_spacing", count=3, integer=True, lo=1),
+    Option("probe_grid", "numbers", None, "probes: nx, ny, nz cells over the box, a probe "
+           "at each one's centre, instead of probe_spacing", count=3, integer=True, lo=1),
     Option("probe_box", "numbers", None, "probes: the grid's box x0, y0, z0, x1, y1, z1, "
            "also the reflection probe's proxy (None: the scene's bounds)", count=6),
     Option("probe_sh_order", "int", 2, "probes: highest SH band of each probe", lo=1,

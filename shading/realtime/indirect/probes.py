@@ -86,7 +86,10 @@ MOMENT_LOBE_POWER = 50
 #: cutting everything just past its mean.
 VARIANCE_FLOOR = 1e-6
 
-_WEIGHT_MIN = 1e-8
+#: Floor of a probe's back-face and visibility weight before the crush
+#: (Majercik et al. 2019's shader): a point that every probe of its cell
+#: sees as hidden still gets their trilinear mean, not black.
+WEIGHT_FLOOR = 1e-6
 
 
 # ---------------------------------------------------------------------------
@@ -174,9 +177,13 @@ def crush(w, threshold: float = CRUSH):
 
 @dataclass(frozen=True)
 class ProbeGrid:
-    """nx x ny x nz probes on the corners of a regular grid spanning the
-    box [lo, hi] (a count of 1 on an axis puts its probes at the box's
-    middle along it).  Probe (i, j, k) is number i + nx (j + ny k)."""
+    """nx x ny x nz probes at the centres of the cells of a regular grid
+    that divides the box [lo, hi] into nx x ny x nz cells (one probe on an
+    axis sits at the box's middle along it).  No probe lies on the box's
+    faces, which are walls when the box is a room's or the scene's bounds:
+    a probe on a wall sees half its sphere behind it.  Points between a
+    face and the outer probes read those probes (constant extrapolation).
+    Probe (i, j, k) is number i + nx (j + ny k)."""
     lo: tuple
     hi: tuple
     counts: tuple
@@ -201,11 +208,14 @@ class ProbeGrid:
         return int(nx) * int(ny) * int(nz)
 
     def spacing(self) -> np.ndarray:
-        """The distance between neighbouring probes per axis (the box's
-        extent on an axis of one probe)."""
+        """The distance between neighbouring probes per axis: the cells'
+        size (the box's extent on an axis of one probe)."""
         lo, hi = np.asarray(self.lo, float), np.asarray(self.hi, float)
-        n = np.asarray(self.counts, float)
-        return np.where(n > 1, (hi - lo) / np.maximum(n - 1, 1), hi - lo)
+        return (hi - lo) / np.asarray(self.counts, float)
+
+    def first(self) -> np.ndarray:
+        """The position of probe (0, 0, 0): the first cell's centre."""
+        return np.asarray(self.lo, float) + 0.5 * self.spacing()
 
     def min_spacing(self) -> float:
         s = self.spacing()
@@ -214,9 +224,8 @@ class ProbeGrid:
 
     def positions(self) -> np.ndarray:
         """(count, 3) float64 probe positions, in probe order."""
-        lo, hi = np.asarray(self.lo, float), np.asarray(self.hi, float)
-        axes = [np.linspace(lo[a], hi[a], int(self.counts[a])) if int(self.counts[a]) > 1
-                else np.array([0.5 * (lo[a] + hi[a])]) for a in range(3)]
+        o, sp = self.first(), self.spacing()
+        axes = [o[a] + sp[a] * np.arange(int(self.counts[a])) for a in range(3)]
         z, y, x = np.meshgrid(axes[2], axes[1], axes[0], indexing="ij")
         return np.stack([x.ravel(), y.ravel(), z.ravel()], -1)
 
@@ -321,32 +330,33 @@ class ProbeField:
         pb = p + offset
         # Python floats: a numpy scalar on the left of a Dr.Jit array would
         # read the array back (a kernel launch, and new constants per frame)
-        lo, sp = [float(x) for x in grid.lo], [float(x) for x in grid.spacing()]
-        counts = [int(c) for c in grid.counts]
+        o, sp = [float(x) for x in grid.first()], [float(x) for x in grid.spacing()]
+        # an axis of one probe, or of a flat box, is constant along it
+        counts = [int(c) if sp[a] > 0 else 1 for a, c in enumerate(grid.counts)]
         base, frac = [], []
         for a in range(3):
             if counts[a] == 1:
                 base.append(m.UInt32(0))
                 frac.append(m.Float(0.0))
                 continue
-            g = bounds.clamp((pb[a] - lo[a]) / sp[a], 0.0, counts[a] - 1.0)
+            g = bounds.clamp((pb[a] - o[a]) / sp[a], 0.0, counts[a] - 1.0)
             i = bounds.cell(g, counts[a] - 1)          # the cell's lower corner
             base.append(i)
             frac.append(g - m.Float(i))
         total = m.Array3f(0.0)
         wsum = m.Float(0.0)
+        strides = (1, int(grid.counts[0]), int(grid.counts[0]) * int(grid.counts[1]))
         for corner in range(8):
             off = [(corner >> a) & 1 for a in range(3)]
             if any(off[a] and counts[a] == 1 for a in range(3)):
                 continue
             idx = [base[a] + off[a] for a in range(3)]
-            index = idx[0] + counts[0] * (idx[1] + counts[1] * idx[2])
+            index = idx[0] * strides[0] + idx[1] * strides[1] + idx[2] * strides[2]
             w = m.Float(1.0)
             for a in range(3):
                 if counts[a] > 1:
                     w *= frac[a] if off[a] else 1.0 - frac[a]
-            probe = m.Array3f(*(lo[a] + m.Float(idx[a]) * sp[a] if counts[a] > 1
-                                else m.Float(0.5 * (lo[a] + grid.hi[a])) for a in range(3)))
+            probe = m.Array3f(*(o[a] + m.Float(idx[a]) * sp[a] for a in range(3)))
             c = m.Float(1.0)
             if backface:
                 to_probe = probe - p
@@ -362,19 +372,19 @@ class ProbeField:
                 c *= chebyshev_visibility(r, mean, mean2,
                                           variance_floor=VARIANCE_FLOOR * s * s)
             if backface or visibility:
-                c = crush(c)
+                c = crush(dr.maximum(c, WEIGHT_FLOOR))
             # in bounds: index < count (clamped cells)
             w *= c * dr.gather(m.Float, self._active, index, ok)
             total += self._probe_irradiance(index, n, ok) * w
             wsum += w
-        out = total / dr.maximum(wsum, _WEIGHT_MIN)
+        out = total / dr.select(wsum > 0.0, wsum, 1.0)
         return dr.select(ok, out, 0.0)
 
 
 def probe_grid(lo: Sequence[float], hi: Sequence[float], counts=None,
                spacing: Optional[float] = None) -> ProbeGrid:
-    """A grid over [lo, hi] of ``counts`` probes, or of probes ``spacing``
-    apart (at least 2 per axis of non-zero extent)."""
+    """A grid over [lo, hi] of ``counts`` probes, or of cells as near
+    ``spacing`` wide as divide the box (at least one per axis)."""
     if (counts is None) == (spacing is None):
         raise ValueError("probe_grid: give counts or spacing, not %s"
                          % ("both" if counts is not None else "neither"))
@@ -383,7 +393,7 @@ def probe_grid(lo: Sequence[float], hi: Sequence[float], counts=None,
             raise ValueError("probe_grid: spacing must be a finite number > 0, got %r"
                              % (spacing,))
         ext = np.asarray(hi, float) - np.asarray(lo, float)
-        counts = tuple(int(max(2, round(e / spacing) + 1)) if e > 0 else 1 for e in ext)
+        counts = tuple(int(max(1, round(e / spacing))) for e in ext)
     return ProbeGrid(tuple(float(x) for x in lo), tuple(float(x) for x in hi),
                      tuple(int(c) for c in counts))
 

@@ -62,8 +62,11 @@ import numpy as np
 
 from .charts import DPI, figure_link, grid_axes, markdown_table
 
-#: Rows: probe spacing (scene units; the rooms are 6 x 2.4 x 4).
-SPACINGS = {"full": (0.25, 0.5, 1.0, 2.0), "quick": (0.3, 0.6, 1.2), "tiny": (1.2,)}
+#: Rows: probe spacing (scene units; the rooms are 6 x 2.4 x 4).  Each
+#: divides the 6 units across into an even number of cells, so probes
+#: stand half a spacing either side of the wall (an odd number would put
+#: one inside the wall, where it sees back faces and is switched off).
+SPACINGS = {"full": (0.25, 0.5, 1.0, 1.5), "quick": (0.3, 0.6, 1.0), "tiny": (1.0,)}
 #: Columns: the dividing wall's thickness.
 THICKNESS = {"full": (0.02, 0.05, 0.1, 0.2, 0.5), "quick": (0.02, 0.1, 0.5),
              "tiny": (0.02, 0.5)}
@@ -96,8 +99,12 @@ SSR_FALLBACK = ("environment", "probes")
 
 #: The contact map: the cube's gap over the floor, probe spacing, image,
 #: mc spp (twice, for its noise).
-GAPS = {"full": (0.0, 0.05, 0.15, 0.4), "quick": (0.0, 0.1, 0.4), "tiny": (0.0, 0.4)}
-CONTACT_SPACINGS = {"full": (0.2, 0.4, 0.8, 2.0), "quick": (0.25, 0.5, 2.0), "tiny": (0.5, 2.0)}
+#: The spacings divide the 2-unit room into 8, 4, 2 and 1 cells, and the
+#: gaps are such that no probe lies on the cube's faces (|x| = 0.3, y =
+#: gap, gap + 0.6), where it would see half its sphere as back faces.
+GAPS = {"full": (0.0, 0.05, 0.2, 0.3), "quick": (0.0, 0.1, 0.3), "tiny": (0.0, 0.3)}
+CONTACT_SPACINGS = {"full": (0.25, 0.5, 1.0, 2.0), "quick": (0.25, 0.5, 1.0, 2.0),
+                    "tiny": (0.5, 2.0)}
 CONTACT_IMAGE = {"full": (48, 36), "quick": (32, 24), "tiny": (16, 12)}
 CONTACT_MC_SPP = {"full": 512, "quick": 256, "tiny": 32}
 

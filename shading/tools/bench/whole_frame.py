@@ -15,7 +15,7 @@ with one method chosen per part, or a path tracer.  This family's methods
   same with irradiance probes for the indirect diffuse light (a quick
   bake and the default one; best adds the reflection probe for the
   indirect specular light; best_ssr screen-space reflections over that
-  probe); ``frame_deferred_best_mc``: the best direct
+  probe, and a 16^3 probe grid); ``frame_deferred_best_mc``: the best direct
   parts with ``path_ref``'s estimator past the first hit for the indirect
   diffuse and specular light, the exact end of the scale for the indirect
   terms.  The probes' bake is timed apart (``precompute_s``, with the
@@ -91,12 +91,16 @@ COMBOS: Dict[str, dict] = {
 }
 
 #: The indirect combinations: a direct setting above plus indirect light
-#: (the quick bake: 4 paths x 128 rays a probe; the default: 16 x 512).
+#: (the quick bake: 4 paths x 128 rays a probe; the default: 16 x 512;
+#: best_ssr on a 16^3 grid, 8x the default's probes: on cornell_pbr at
+#: 256^2, 1 spp, FLIP 0.059 against 0.068 on the default grid, 7 s of
+#: bake against 1 s).
 COMBOS.update({
     "middle_probes": dict(COMBOS["middle"], indirect_diffuse="probes", probe_spp=4,
                           probe_quadrature=4),
     "best_probes": dict(COMBOS["best"], indirect_diffuse="probes", indirect_specular="probes"),
-    "best_ssr": dict(COMBOS["best"], indirect_diffuse="probes", indirect_specular="ssr"),
+    "best_ssr": dict(COMBOS["best"], indirect_diffuse="probes", indirect_specular="ssr",
+                     probe_grid="16, 16, 16"),
     "best_mc": dict(COMBOS["best"], indirect_diffuse="mc", indirect_specular="mc"),
 })
 

@@ -3,10 +3,10 @@
 the physics fixes:
 
 - two closed rooms: the unlit one is black in truth (path_ref renders 0);
-- probes 1.2 apart straddle a 0.02-thick wall: without visibility the
-  dark room reads the lit room's probes (leak 0.052 of the lit room's
+- probes 1 apart straddle a 0.02-thick wall: without visibility the
+  dark room reads the lit room's probes (leak 0.035 of the lit room's
   brightness measured); Majercik et al.'s Chebyshev test on the probes'
-  distance moments cuts it (0.0061 measured, 8.5x less); a 0.5-thick wall
+  distance moments cuts it (0.0024 measured, 15x less); a 0.5-thick wall
   leaks less than a 0.02 one with either setting;
 - a mirror floor in a Lambert room that is the reflection probe's box:
   the box-projected lookup is right wherever the probe was captured (rel.
@@ -18,9 +18,10 @@ the physics fixes:
   measured at 'tiny'), with the camera tilted down 20 deg a small part
   (0.21); the reflection probe behind them fills the rest (rel. L1 0.84
   -> 0.54);
-- irradiance probes 2 apart in a room 2 wide miss the indirect light's
-  variation that probes 0.5 apart catch (rel. L1 against mc 0.83 against
-  0.16 measured)."""
+- one irradiance probe in a room 2 wide misses the indirect light's
+  variation that probes 0.5 apart catch (rel. L1 against mc 0.17 and
+  0.26 at gaps 0 and 0.3, against 0.11 and 0.12 measured; mc's own noise
+  0.07)."""
 from __future__ import annotations
 
 import os

@@ -78,6 +78,10 @@ def _main(argv=None) -> int:
     if extra and not getattr(args, "_accepts_extra", False):
         parser.error("unrecognized arguments: %s" % " ".join(extra))
     args.extra = extra
+    from .. import progress
+    before = progress.enabled()
+    if getattr(args, "no_progress", False):
+        progress.set_enabled(False)     # the plugins' bars too (a probe bake)
     try:
         return int(args._run(args) or 0)
     except UserError as e:
@@ -86,3 +90,5 @@ def _main(argv=None) -> int:
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
+    finally:
+        progress.set_enabled(before)

@@ -88,6 +88,7 @@ import mitsuba as mi
 import numpy as np
 
 from plugins.integrators.deferred import environment as _environment
+from shading import progress
 from shading.estimators import finite
 from shading.realtime.indirect import probes as _probes
 
@@ -385,7 +386,8 @@ def bake(scene, s, cache: bool = True):
     """The ProbeField of ``scene`` under settings ``s``, the seconds spent
     and where it came from: 'disk' (the user cache, :func:`cache_path`) or
     'baked' (then written there; ``cache`` False: neither read nor
-    written).  A bake longer than a second shows a progress bar."""
+    written).  A bake longer than a second shows a progress bar
+    (:mod:`shading.progress`)."""
     t0 = time.perf_counter()
     grid = probe_grid(scene, s.probe_spacing, s.probe_grid, s.probe_box)
     path = cache_path(scene, ("irradiance", METHODS[s.indirect_diffuse].key(s), grid.lo,
@@ -398,10 +400,9 @@ def bake(scene, s, cache: bool = True):
             return field, time.perf_counter() - t0, "disk"
         except (KeyError, ValueError):
             pass                        # another layout: bake again
-    from tqdm.auto import tqdm
     kept = {}
-    with tqdm(total=grid.count, desc="deferred: baking %d probes" % grid.count, unit="probe",
-              delay=1.0, leave=False) as bar, dr.suspend_grad():
+    with progress.bar(total=grid.count, desc="deferred: baking %d probes" % grid.count,
+                      unit="probe", delay=1.0, leave=False) as bar, dr.suspend_grad():
         field = _probes.bake(grid, tracer(scene, s.probe_spp, s.indirect_max_depth),
                              order=s.probe_sh_order, quadrature=s.probe_quadrature,
                              moment_res=MOMENT_RES if s.probe_visibility == "chebyshev"

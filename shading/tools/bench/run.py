@@ -42,6 +42,7 @@ import platform
 import time
 from typing import Dict, List, Optional
 
+from ... import progress as _progress
 from . import executors as ex
 from . import metrics
 from .catalog import METHODS, scene_families, scenes_for
@@ -100,6 +101,7 @@ def plan(mode: str, scene_names=None, method_names=None, plugins: Optional[set] 
 
 
 
+@_progress.follows_argument
 def run_bench(mode: str = "quick", cache_dir: Optional[str] = None, scene_names=None,
               method_names=None, repeats: Optional[int] = None, progress: bool = True,
               executor: str = "local", address: Optional[str] = None,

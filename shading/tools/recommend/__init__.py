@@ -77,6 +77,7 @@ from typing import Optional
 
 import numpy as np
 
+from ... import progress as _progress
 from .. import render
 from ..bench import metrics
 from . import search as _search
@@ -135,6 +136,7 @@ def indirect_verdict(candidates, chosen, searched: bool, metric: str, tol: float
                       "still over the tolerance: path tracing is the answer"))
 
 
+@_progress.follows_argument
 def recommend(scene=None, flip: Optional[float] = None, relmse: Optional[float] = None,
               time_budget: Optional[float] = None, resolution=None,
               ref_spp: int = DEFAULT_REF_SPP, out: Optional[str] = None,

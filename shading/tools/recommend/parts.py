@@ -108,12 +108,17 @@ BUILTIN_FRONTS = {
     # (0.41-0.45, direct light only: enough where the reference has no
     # bounce past the first hit or little indirect light, as under a sky);
     # irradiance probes, a quick bake (0.12-0.17) and a finer one; mc, the
-    # exact complement (its noise: 0.10-0.16 at 4 spp).  The bakes are
+    # exact complement (its noise: 0.10-0.16 at 4 spp); a 16^3 grid of
+    # the default bake with screen-space reflections over the reflection
+    # probe, the whole frame's best (cornell_pbr at 256^2, 1 spp: 0.059,
+    # where path_ref needs about 29 spp for it).  The bakes are
     # static-scene data, timed apart (precompute_s), read back from the
     # user cache after the first.
     "indirect": ({"indirect_diffuse": "none"},
                  {"indirect_diffuse": "probes", "probe_spp": 2, "probe_quadrature": 4},
                  {"indirect_diffuse": "probes", "probe_spp": 8, "probe_quadrature": 6},
+                 {"indirect_diffuse": "probes", "indirect_specular": "ssr",
+                  "probe_grid": "16, 16, 16"},
                  {"indirect_diffuse": "mc", "indirect_specular": "mc"}),
 }
 

@@ -57,6 +57,14 @@ class ShIrradiance(Off):
         return _sh.sh_windowed(_sh.sh_irradiance_coeffs(
             _sh.sh_project(radiance, s.sh_order, like=mi.Float)), s.sh_window)
 
+    def attached(self, data, radiance, s):
+        """The coefficients as a flat Float carrying the gradient of the
+        projection (linear in the radiance) on top of the cached values."""
+        d = _sh.sh_project_dr(radiance, s.sh_order, like=mi.Float)
+        scale = np.repeat(_sh.sh_scale_factors(s.sh_order, s.sh_window), 3)
+        return mi.Float(np.asarray(data, dtype=np.float32).reshape(-1)) + \
+            (d - dr.detach(d)) * mi.Float(scale.astype(np.float32))
+
     def irradiance(self, data, n_w, active=True):
         return mi.Spectrum(_sh.sh_eval(data, mi.Array3f(n_w), clamp=True))
 
@@ -71,6 +79,9 @@ class IrradianceMap(Off):
 
     def precompute(self, radiance, s):
         return _cubemap.irradiance_map(radiance, res=s.irradiance_res, like=mi.Float)
+
+    def attached(self, data, radiance, s):
+        return _cubemap.irradiance_attached(data, radiance, like=mi.Float)
 
     def irradiance(self, data, n_w, active=True):
         return mi.Spectrum(data.lookup(mi.Array3f(n_w), active))
@@ -87,6 +98,9 @@ class SplitSum(Off):
     def precompute(self, radiance, s):
         return _cubemap.prefilter_map(radiance, res=s.prefilter_res,
                                       samples=s.prefilter_samples, like=mi.Float)
+
+    def attached(self, data, radiance, s):
+        return _cubemap.prefilter_attached(data, radiance, like=mi.Float)
 
 
 #: The ``ibl_diffuse`` and ``ibl_specular`` methods (the settings' choices
@@ -199,6 +213,39 @@ def environment_radiance(env):
             dr.eval(value)
             return value
     return radiance
+
+
+def environment_radiance_ad(env):
+    """:func:`environment_radiance` attached: the emitter's ``eval`` with
+    its parameters' gradients (the texels, the scale)."""
+    def radiance(omega):
+        si = dr.zeros(mi.SurfaceInteraction3f, dr.width(omega))
+        si.wi = -mi.Vector3f(omega)
+        return mi.Array3f(env.eval(si))
+    return radiance
+
+
+def needs_gradients(env) -> bool:
+    """Whether a parameter of the environment emitter is tracked by AD."""
+    params = mi.traverse(env)
+    return any(dr.is_array_v(params[k]) and dr.grad_enabled(params[k]) for k in params.keys())
+
+
+def attached(cache: dict, s, env) -> dict:
+    """The precomputed data of :func:`precompute` with the gradients of
+    the environment's parameters: each deterministic method's lookups read
+    the same values, and their derivative is the precompute's (it is
+    linear in the radiance: the projection, the irradiance quadrature, the
+    prefilter), taken by running it again in Dr.Jit under AD.  Called
+    inside an AD render (render_forward, render_backward) when
+    :func:`needs_gradients`: so gradients reach the environment's texels
+    and scale through sh, irradiance_map and split_sum, as through mc."""
+    radiance = environment_radiance_ad(env)
+    out = dict(cache)
+    for part, method in (("diffuse", DIFFUSE[s.ibl_diffuse]), ("specular", SPECULAR[s.ibl_specular])):
+        if method.deterministic and part in cache:
+            out[part] = method.attached(cache[part], radiance, s)
+    return out
 
 
 def precompute(s, env) -> dict:

@@ -551,10 +551,14 @@ class DeferredIntegrator(ADIntegrator):
         if state.surfaces:              # normal maps, two-sided, masks: the material inside
             resolved = state.surfaces.resolve(si, bsdf, valid, symbolic=not ad)
             si, bsdf = resolved.si, resolved.bsdf
+        env_cache = self._cache
+        env = scene.environment()
+        if ad and env_cache and env is not None and _environment.needs_gradients(env):
+            env_cache = _environment.attached(env_cache, s, env)   # the texels' gradients
         g = GBuffer(scene=scene, sampler=sampler, settings=s, state=state,
                     ray=ray, pi=pi, si=si, bsdf=bsdf, valid=valid,
                     materials=Materials(scene, bsdf, state.models), ad=ad,
-                    env_cache=self._cache,
+                    env_cache=env_cache,
                     indirect=self._indirect, reflection=self._reflection,
                     warned=self._warned, resolved=resolved)
 

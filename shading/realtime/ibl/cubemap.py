@@ -42,6 +42,7 @@ tests/test_cubemap.py).
 """
 from __future__ import annotations
 
+import functools
 import math
 
 import drjit as dr
@@ -50,7 +51,8 @@ import numpy as np
 from ... import bounds
 from ...models import microfacet, pbr
 from ...frame import to_world
-from .sh import SUPERSAMPLE, _module, cell_mean_radiance, radiance_numpy, sphere_quadrature
+from .sh import (SUPERSAMPLE, _module, cell_mean_radiance, cell_mean_radiance_dr,
+                 radiance_numpy, sphere_quadrature)
 from ...rng import make_rng
 from ...warp import hammersley
 
@@ -243,11 +245,11 @@ class _CubeStack:
         self._off = module.UInt32(self.offsets)
         self._res = module.Float(np.array(self.res, dtype=np.float32))
 
-    def lookup(self, d, level, active=True):
-        """Bilinear RGB at directions d in level ``level`` (UInt32 per lane,
-        clamped to the last level).  A direction that is zero or not finite
-        (a camera ray that hit nothing, a degenerate normal), or a lane off
-        ``active``, reads nothing and gives 0."""
+    def taps(self, d, level, active=True):
+        """The bilinear taps of directions d in level ``level`` (UInt32 per
+        lane, clamped to the last level): (ok, [(base, weight)] x 4), base
+        the flat Float index of the tap's red value.  ``ok``: d finite and
+        non-zero and ``active`` (the lanes that read)."""
         m = self.module
         ok = bounds.all_finite(d) & (dr.maximum(dr.maximum(dr.abs(d.x), dr.abs(d.y)),
                                                 dr.abs(d.z)) > 0) & active
@@ -267,31 +269,98 @@ class _CubeStack:
         row0 = (face * w + m.UInt32(y0)) * w + m.UInt32(x0)
         corners = ((row0, (1.0 - fx) * (1.0 - fy)), (row0 + 1, fx * (1.0 - fy)),
                    (row0 + w, (1.0 - fx) * fy), (row0 + w + 1, fx * fy))
-        rgb = [dr.zeros(m.Float, dr.width(face)) for _ in range(3)]
-        for idx, wt in corners:
-            base = off + 3 * idx
+        return ok, [(off + 3 * idx, wt) for idx, wt in corners]
+
+    def lookup(self, d, level, active=True):
+        """Bilinear RGB at directions d in level ``level`` (UInt32 per lane,
+        clamped to the last level).  A direction that is zero or not finite
+        (a camera ray that hit nothing, a degenerate normal), or a lane off
+        ``active``, reads nothing and gives 0."""
+        m = self.module
+        ok, taps = self.taps(d, level, active)
+        rgb = [dr.zeros(m.Float, dr.width(ok)) for _ in range(3)]
+        for base, wt in taps:
             for c in range(3):
                 rgb[c] = dr.fma(dr.gather(m.Float, self.data, base + c, ok), wt, rgb[c])
         return m.Array3f(*rgb)
 
+    def attached(self, levels):
+        """A copy whose lookups read ``levels`` instead (Dr.Jit Array3f per
+        level, 6 r_k^2 texels in texel order, e.g. carrying gradients),
+        padded as the stored levels are (:func:`pad_texels`)."""
+        import copy
+        if len(levels) != len(self.res):
+            raise ValueError("attached: %d levels for a stack of %d" % (len(levels), len(self.res)))
+        m = self.module
+        out = copy.copy(self)
+        flat = dr.zeros(m.Float, dr.width(self.data))
+        for k, lv in enumerate(levels):
+            padded = pad_texels(lv, self.res[k], m) if self.pad else lv
+            base = int(self.offsets[k]) + 3 * dr.arange(m.UInt32, dr.width(padded))
+            for c in range(3):
+                dr.scatter(flat, padded[c], base + c)
+        out.data = flat
+        return out
 
-def _pad_level(texels, module):
-    """(6, r, r, 3) -> (6, r+2, r+2, 3) with the seamless border (module
-    docstring): edge borders sample the neighbour face (clamped bilinear,
-    no border) at the border texel's direction; corner borders are the mean
-    of the three faces' corner texels."""
-    r = texels.shape[1]
+
+@functools.lru_cache(maxsize=None)
+def _pad_taps(r: int):
+    """The seamless border as taps of the unpadded level (module docstring):
+    numpy (P, 9) texel indices into the (6, r, r) texels and (P, 9)
+    weights, P = 6 (r + 2)^2: an inner texel is its own (weight 1), an
+    edge border texel the neighbour face's 4 bilinear taps at its
+    direction, a corner border texel the mean of its inner diagonal
+    neighbour and the two edge border texels beside it."""
+    m = _module(None)
     if r < 2:
         raise ValueError(f"cubemap: face resolution must be >= 2, got {r}")
+    R = r + 2
     d = texel_directions_np(r, pad=1).reshape(-1, 3).T
-    src = _CubeStack([texels], module, pad=0)
-    dd = module.Array3f(*(module.Float(c) for c in d))
-    vals = np.array(src.lookup(dd, dr.zeros(module.UInt32, dr.width(dd))), dtype=np.float64)
-    out = vals.T.reshape(6, r + 2, r + 2, 3)
-    out[:, 1:-1, 1:-1] = texels
+    src = _CubeStack([np.zeros((6, r, r, 3))], m, pad=0)
+    _, taps = src.taps(m.Array3f(*(m.Float(c) for c in d)), dr.zeros(m.UInt32, d.shape[1]))
+    edge_idx = np.stack([np.array(b, dtype=np.int64) // 3 for b, _ in taps], axis=-1)
+    edge_w = np.stack([np.array(w, dtype=np.float64) for _, w in taps], axis=-1)
+    idx = np.zeros((6, R, R, 9), dtype=np.int64)
+    wts = np.zeros((6, R, R, 9))
+    idx[..., :4] = edge_idx.reshape(6, R, R, 4)
+    wts[..., :4] = edge_w.reshape(6, R, R, 4)
+    inner = np.arange(6 * r * r).reshape(6, r, r)
+    idx[:, 1:-1, 1:-1, :] = 0
+    wts[:, 1:-1, 1:-1, :] = 0.0
+    idx[:, 1:-1, 1:-1, 0] = inner
+    wts[:, 1:-1, 1:-1, 0] = 1.0
     for i, j, di, dj in ((0, 0, 1, 1), (0, -1, 1, -2), (-1, 0, -2, 1), (-1, -1, -2, -2)):
-        out[:, i, j] = (out[:, di, dj] + out[:, i, dj] + out[:, di, j]) / 3.0
+        diag = (inner[:, di - 1 if di > 0 else di + 1, dj - 1 if dj > 0 else dj + 1])
+        idx[:, i, j, 0], wts[:, i, j, 0] = diag, 1.0 / 3.0
+        idx[:, i, j, 1:5], wts[:, i, j, 1:5] = idx[:, i, dj, :4], wts[:, i, dj, :4] / 3.0
+        idx[:, i, j, 5:9], wts[:, i, j, 5:9] = idx[:, di, j, :4], wts[:, di, j, :4] / 3.0
+    return idx.reshape(-1, 9), wts.reshape(-1, 9)
+
+
+def pad_texels(texels, r: int, module):
+    """Dr.Jit Array3f of a level's 6 r^2 texels (texel order) -> its
+    6 (r + 2)^2 padded texels (the border of :func:`_pad_taps`);
+    differentiable in the texels."""
+    idx, wts = _pad_taps(int(r))
+    m = module
+    out = dr.zeros(m.Array3f, idx.shape[0])
+    for k in range(idx.shape[1]):
+        if not np.any(wts[:, k]):
+            continue
+        # in bounds: the taps index the level's 6 r^2 texels
+        out += dr.gather(m.Array3f, texels, m.UInt32(idx[:, k].astype(np.uint32))) \
+            * m.Float(wts[:, k].astype(np.float32))
     return out
+
+
+def _pad_level(texels, module):
+    """(6, r, r, 3) -> (6, r+2, r+2, 3) with the seamless border
+    (:func:`_pad_taps`), in float64."""
+    r = texels.shape[1]
+    idx, wts = _pad_taps(int(r))
+    flat = np.asarray(texels, dtype=np.float64).reshape(-1, 3)
+    out = np.einsum("pk,pkc->pc", wts, flat[idx])
+    return out.reshape(6, r + 2, r + 2, 3)
 
 
 # ---------------------------------------------------------------------------
@@ -334,6 +403,15 @@ class CubeMap:
         vals = radiance_numpy(radiance, d)
         return cls(vals.T.reshape(6, res, res, 3), like)
 
+    def attached(self, levels):
+        """A copy whose lookups read ``levels`` (one Array3f of 6 res^2
+        texels, e.g. carrying gradients: :meth:`_CubeStack.attached`)."""
+        import copy
+        out = copy.copy(self)
+        out._stack = self._stack.attached(levels)
+        out.data = out._stack.data
+        return out
+
     def lookup(self, d, active=True):
         """Seamless bilinear RGB at directions d (Array3f, any length, not
         necessarily normalised); equals the texel at its centre.  0 where d
@@ -351,6 +429,24 @@ def mip_chain(texels, res_min=MIP_RES_MIN):
         t = levels[-1]
         r = t.shape[1] // 2
         levels.append(t.reshape(6, r, 2, r, 2, 3).mean(axis=(2, 4)))
+    return levels
+
+
+def mip_chain_dr(texels, res: int, like=None, res_min=MIP_RES_MIN):
+    """:func:`mip_chain` of a Dr.Jit Array3f (6 res^2 texels, texel
+    order): a list of Array3f, differentiable in the texels."""
+    m = _module(like)
+    levels, r = [texels], int(res)
+    while r // 2 >= res_min and r % 2 == 0:
+        h = r // 2
+        f, i, j = np.meshgrid(np.arange(6), np.arange(h), np.arange(h), indexing="ij")
+        acc = dr.zeros(m.Array3f, 6 * h * h)
+        for a in (0, 1):
+            for b in (0, 1):
+                child = ((f * r + 2 * i + a) * r + 2 * j + b).ravel().astype(np.uint32)
+                acc += dr.gather(m.Array3f, levels[-1], m.UInt32(child))  # in bounds: a child
+        levels.append(acc * 0.25)
+        r = h
     return levels
 
 
@@ -383,23 +479,54 @@ def irradiance_map(radiance, res=32, n=N_IRRADIANCE, like=None, supersample=SUPE
     omega, w = sphere_quadrature(n, m)
     L = cell_mean_radiance(radiance, n, supersample, m) if supersample \
         else radiance_numpy(radiance, omega)                    # (3, Q)
-    wl = L * w
-    weighted = m.Array3f(*(m.Float(c) for c in wl))
+    weighted = m.Array3f(*(m.Float(c) for c in L * w))
+    E = np.array(_irradiance_texels(m, weighted, omega, res), dtype=np.float64).T
+    out = CubeMap(E.reshape(6, res, res, 3), like)
+    out.params = dict(n=n, supersample=supersample)
+    return out
+
+
+def _irradiance_texels(m, weighted, omega, res):
+    """E(n_t) = sum_q weighted_q max(n_t.omega_q, 0) for every texel of a
+    res^2 cube (Array3f, texel order), one lane per (texel, node), in
+    chunks; differentiable in ``weighted``."""
     Q = dr.width(omega)
     normals = texel_directions_np(res).reshape(-1, 3)
     nrm = m.Array3f(*(m.Float(c) for c in normals.T))
     T = normals.shape[0]
-    E = []
+    E = dr.zeros(m.Array3f, T)
     per_chunk = max(IRRADIANCE_CHUNK // Q, 1)
     for a in range(0, T, per_chunk):
-        idx = dr.arange(m.UInt32, (min(T, a + per_chunk) - a) * Q)
+        count = min(T, a + per_chunk) - a
+        idx = dr.arange(m.UInt32, count * Q)
         t, q = idx // Q + a, idx % Q
         # in bounds: t < T (the chunk stops at T), q < Q (idx % Q)
         cos = dr.maximum(dr.dot(dr.gather(m.Array3f, nrm, t), dr.gather(m.Array3f, omega, q)), 0.0)
         # in bounds: q < Q, as above
-        E.append(np.array(dr.block_sum(dr.gather(m.Array3f, weighted, q) * cos, Q), dtype=np.float64))
-    E = np.concatenate(E, axis=1).T
-    return CubeMap(E.reshape(6, res, res, 3), like)
+        part = dr.block_sum(dr.gather(m.Array3f, weighted, q) * cos, Q)
+        dr.scatter(E, part, dr.arange(m.UInt32, count) + a)
+        if not dr.grad_enabled(weighted):
+            dr.eval(E)                  # one chunk at a time in memory
+    return E
+
+
+def irradiance_attached(emap, radiance, like=None):
+    """The irradiance map ``emap`` (from :func:`irradiance_map`) whose
+    lookups carry the gradients of what ``radiance`` returns: the same
+    texels, their derivative the map's, linear in the radiance (the
+    gradient path: the quadrature run again in Dr.Jit, tracked by AD)."""
+    m = _module(like)
+    n, ss = emap.params["n"], emap.params["supersample"]
+    omega, w = sphere_quadrature(n, m)
+    L = cell_mean_radiance_dr(radiance, n, ss, m)
+    dE = _irradiance_texels(m, L * m.Float(np.asarray(w, dtype=np.float32)), omega, emap.res)
+    return emap.attached([_texels_dr(emap.texels, m) + dE - dr.detach(dE)])
+
+
+def _texels_dr(texels, m):
+    """numpy (6, r, r, 3) -> Array3f in texel order."""
+    t = np.asarray(texels, dtype=np.float32).reshape(-1, 3)
+    return m.Array3f(*(m.Float(t[:, c]) for c in range(3)))
 
 
 # ---------------------------------------------------------------------------
@@ -421,6 +548,14 @@ class PrefilteredMap:
         self.levels = self._stack.levels
         self.res = self._stack.res
         self.roughness = level_roughness(len(levels))
+
+    def attached(self, levels):
+        """A copy whose lookups read ``levels`` (Array3f per level, e.g.
+        carrying gradients: :meth:`_CubeStack.attached`)."""
+        import copy
+        out = copy.copy(self)
+        out._stack = self._stack.attached(levels)
+        return out
 
     def level(self, k):
         """Level k as a CubeMap."""
@@ -487,27 +622,66 @@ def prefilter_map(radiance, res=128, levels=PREFILTER_LEVELS, samples=64,
         raise ValueError(f"prefilter_map: levels and samples must be >= 1, got {levels}, {samples}")
     source_res = int(source_res or res)
     base = CubeMap.from_radiance(radiance, source_res, m)
-    source = _CubeStack(mip_chain(base.texels), m)
-    n_mips = len(source.levels) if fis else 1
-    omega_p = 4.0 * math.pi / (6.0 * source_res ** 2)
+    params = dict(res=int(res), levels=levels, samples=samples, source_res=source_res,
+                  fis=bool(fis), lod_bias=float(lod_bias))
+    out = [np.array(t, dtype=np.float64).T.reshape(6, level_resolution(res, k),
+                                                   level_resolution(res, k), 3)
+           for k, t in enumerate(_prefilter_levels(m, _CubeStack(mip_chain(base.texels), m),
+                                                   params))]
+    pm = PrefilteredMap(out, m)
+    pm.params = params
+    return pm
 
+
+def _prefilter_levels(m, source, params):
+    """The levels of :func:`prefilter_map` from its ``source`` stack (the
+    radiance cube and its mips), each an Array3f in texel order;
+    differentiable in the source's data."""
+    res, samples, lod_bias = params["res"], params["samples"], params["lod_bias"]
+    n_mips = len(source.levels) if params["fis"] else 1
+    omega_p = 4.0 * math.pi / (6.0 * params["source_res"] ** 2)
+    track = dr.grad_enabled(source.data)
     out = []
-    for k, rough in enumerate(level_roughness(levels)):
+    for k, rough in enumerate(level_roughness(params["levels"])):
         r_k = level_resolution(res, k)
         alpha = float(pbr.alpha_from_roughness(float(rough)))
         n_k = int(round(samples * (1.0 + (PREFILTER_SAMPLES_GROWTH - 1) * rough)))
         u = hammersley(n_k)
         u1, u2 = m.Float(u[0]), m.Float(u[1])
         normals = texel_directions_np(r_k).reshape(-1, 3)
-        texels = np.empty((normals.shape[0], 3))
+        texels = dr.zeros(m.Array3f, normals.shape[0])
         per_chunk = max(PREFILTER_CHUNK // n_k, 1)
         for a in range(0, normals.shape[0], per_chunk):
             nd = normals[a:a + per_chunk]
-            texels[a:a + per_chunk] = _prefilter_texels(
+            part = _prefilter_texels(
                 m, nd, alpha, n_k, u1, u2, source, n_mips, omega_p, lod_bias, first=a, level=k,
                 rotate=bool(rough > ROTATE_ROUGHNESS_MIN))
-        out.append(texels.reshape(6, r_k, r_k, 3))
-    return PrefilteredMap(out, m)
+            dr.scatter(texels, part, dr.arange(m.UInt32, nd.shape[0]) + a)
+            if not track:
+                dr.eval(texels)         # one chunk at a time in memory
+        out.append(texels)
+    return out
+
+
+def prefilter_attached(pm, radiance, like=None):
+    """The prefiltered map ``pm`` (from :func:`prefilter_map`) whose lookups
+    carry the gradients of what ``radiance`` returns: the same texels,
+    their derivative the prefilter's, linear in the radiance (the gradient
+    path: the source cube, its mips, its border and the filtered samples
+    run again in Dr.Jit, tracked by AD)."""
+    m = _module(like)
+    p = pm.params
+    d, _ = CubeMap.directions(p["source_res"], m)
+    src = m.Array3f(radiance(d))
+    mips = mip_chain_dr(src, p["source_res"], m)
+    stack = _CubeStack([np.zeros((6, r, r, 3)) for r in
+                        _mip_resolutions(p["source_res"], len(mips))], m).attached(mips)
+    dl = _prefilter_levels(m, stack, p)
+    return pm.attached([_texels_dr(t, m) + x - dr.detach(x) for t, x in zip(pm.levels, dl)])
+
+
+def _mip_resolutions(res: int, count: int):
+    return [int(res) >> k for k in range(count)]
 
 
 def fis_lod(pdf, samples, omega_p, lod_bias=FIS_LOD_BIAS):
@@ -528,7 +702,7 @@ def fis_lod(pdf, samples, omega_p, lod_bias=FIS_LOD_BIAS):
 
 def _prefilter_texels(m, normals, alpha, samples, u1, u2, source, n_mips, omega_p, lod_bias,
                       first=0, level=0, rotate=False):
-    """One chunk of prefilter_map: numpy (T, 3) normals -> (T, 3) RGB.
+    """One chunk of prefilter_map: numpy (T, 3) normals -> Array3f (T) RGB.
     ``first``: the chunk's first texel in its level, ``level``: the level
     (they seed each texel's rotation of the point set)."""
     T = normals.shape[0]
@@ -564,6 +738,6 @@ def _prefilter_texels(m, normals, alpha, samples, u1, u2, source, n_mips, omega_
     l0 = m.UInt32(l0)
     L = dr.lerp(source.lookup(l, l0), source.lookup(l, dr.minimum(l0 + 1, n_mips - 1)), lt)
     wgt = dr.maximum(cos_l, 0.0)
-    num = [np.array(dr.block_sum(c * wgt, samples), dtype=np.float64) for c in L]
-    den = np.array(dr.block_sum(wgt, samples), dtype=np.float64)
-    return np.stack(num, axis=1) / np.maximum(den, WEIGHT_SUM_MIN)[:, None]
+    num = dr.block_sum(L * wgt, samples)
+    den = dr.block_sum(dr.detach(wgt), samples)
+    return num / dr.maximum(den, WEIGHT_SUM_MIN)

@@ -224,13 +224,10 @@ def quadrature_cells(n: int):
     return z_lo, z_w, 2.0 * np.pi / n_phi
 
 
-def cell_mean_radiance(radiance, n: int, supersample: int = SUPERSAMPLE, like=None):
-    """Mean radiance over each cell of :func:`sphere_quadrature` (numpy
-    float64, (3, 8 n^2), node order), from ``supersample``^2 stratified
-    sub-samples per cell, uniform in z and phi (hence in solid angle).
-    ``supersample`` 1 reads L at the cell's (z, phi) midpoint, not at the
-    node: use the nodes themselves (radiance_numpy) for exact quadrature
-    of polynomials."""
+def _cell_directions(n: int, supersample: int):
+    """The stratified sub-sample directions of :func:`cell_mean_radiance`:
+    numpy (3, 8 n^2 s^2), node-major (each node's s^2 sub-samples in a
+    row)."""
     s = int(supersample)
     z_lo, z_w, dphi = quadrature_cells(n)
     q = z_lo.size
@@ -241,11 +238,35 @@ def cell_mean_radiance(radiance, n: int, supersample: int = SUPERSAMPLE, like=No
         * np.ones((1, 1, s))
     phi = (phi_lo[:, None, None] + dphi * off[None, None, :]) * np.ones((1, s, 1))
     r = np.sqrt(np.maximum(1.0 - z * z, 0.0))
-    dirs = np.stack([r * np.cos(phi), r * np.sin(phi), z]).reshape(3, -1)
+    return np.stack([r * np.cos(phi), r * np.sin(phi), z]).reshape(3, -1)
+
+
+def cell_mean_radiance(radiance, n: int, supersample: int = SUPERSAMPLE, like=None):
+    """Mean radiance over each cell of :func:`sphere_quadrature` (numpy
+    float64, (3, 8 n^2), node order), from ``supersample``^2 stratified
+    sub-samples per cell, uniform in z and phi (hence in solid angle).
+    ``supersample`` 1 reads L at the cell's (z, phi) midpoint, not at the
+    node: use the nodes themselves (radiance_numpy) for exact quadrature
+    of polynomials."""
+    s = int(supersample)
+    dirs = _cell_directions(n, s)
     m = _module(like)
     omega = m.Array3f(*(m.Float(c) for c in dirs))
-    L = radiance_numpy(radiance, omega).reshape(3, q, s * s)
+    L = radiance_numpy(radiance, omega).reshape(3, -1, s * s)
     return L.mean(axis=2)
+
+
+def cell_mean_radiance_dr(radiance, n: int, supersample: int = SUPERSAMPLE, like=None):
+    """:func:`cell_mean_radiance` (or, at ``supersample`` 0, the radiance at
+    the nodes) as a Dr.Jit Array3f of width 8 n^2, differentiable in what
+    ``radiance`` returns: the gradient path of the projections."""
+    m = _module(like)
+    if not supersample:
+        return m.Array3f(radiance(sphere_quadrature(n, m)[0]))
+    s = int(supersample)
+    dirs = _cell_directions(n, s)
+    L = m.Array3f(radiance(m.Array3f(*(m.Float(c) for c in dirs))))
+    return dr.block_sum(L, s * s) * (1.0 / (s * s))
 
 
 def radiance_numpy(radiance, omega):
@@ -287,6 +308,34 @@ def sh_project(radiance, order, n=N_PROJECT, like=None, supersample=SUPERSAMPLE)
         L = radiance_numpy(radiance, omega)                     # at the nodes: exact
     Y = np.array([np.array(b, dtype=np.float64) for b in sh_basis(order, omega)])
     return (Y * w) @ L.T
+
+
+def sh_project_dr(radiance, order, n=N_PROJECT, like=None, supersample=SUPERSAMPLE):
+    """:func:`sh_project` in Dr.Jit, differentiable in what ``radiance``
+    returns: a flat Float of sh_count(order) x 3 (row-major, (k, channel)),
+    each coefficient summed in float32.  The gradient path: the primal
+    stays :func:`sh_project`'s float64 sum."""
+    order = _check_order(order)
+    m = _module(like)
+    omega, w = sphere_quadrature(n, m)
+    L = cell_mean_radiance_dr(radiance, n, supersample, m)
+    Y = np.array([np.array(b, dtype=np.float64) for b in sh_basis(order, omega)])
+    Yw = Y * np.array(w, dtype=np.float64)[None, :]
+    K = Yw.shape[0]
+    flat = dr.zeros(m.Float, 3 * K)
+    for k in range(K):
+        yk = m.Float(Yw[k].astype(np.float32))
+        for c in range(3):
+            dr.scatter(flat, dr.sum(yk * L[c]), m.UInt32(3 * k + c))
+    return flat
+
+
+def sh_scale_factors(order: int, window: str = "none") -> np.ndarray:
+    """Per coefficient k, the factor A_l sigma_l that
+    :func:`sh_irradiance_coeffs` and :func:`sh_windowed` apply (both are
+    diagonal): numpy (sh_count(order),)."""
+    ones = np.ones((sh_count(order), 1))
+    return sh_windowed(sh_irradiance_coeffs(ones), window)[:, 0]
 
 
 def a_l(l: int) -> float:
@@ -379,22 +428,27 @@ def sh_eval(coeffs, d, clamp=True):
     Ref: Ramamoorthi & Hanrahan 2001, Eq. 11 (E(n) = Σ A_l L_lm Y_lm(n)).
 
     Args:
-        coeffs: array (sh_count(order), 3), e.g. from sh_irradiance_coeffs.
+        coeffs: array (sh_count(order), 3), e.g. from sh_irradiance_coeffs,
+            or a flat Dr.Jit Float of them, row-major (its gradients flow).
         d: unit Dr.Jit 3-vector (any backend, any width).
         clamp: clamp the result at 0 (a band-limited irradiance can ring
             below zero: pass False to see it).
     Returns:
-        Array3f of d's backend (detached coefficients; differentiable in d);
-        0 where d is not finite.
+        Array3f of d's backend (differentiable in d, and in a Dr.Jit
+        ``coeffs``); 0 where d is not finite.
     """
-    c = np.asarray(coeffs, dtype=np.float64)
-    if c.ndim != 2 or c.shape[1] != 3:
-        raise ValueError(f"sh_eval: coeffs must have shape (K, 3), got {c.shape}")
     ok = bounds.all_finite(d)
-    # Coefficients as an array read by gather, not literals: a new
-    # environment reuses the compiled kernel instead of compiling a fresh one.
-    coeff = type(d.x)(c.reshape(-1).astype(np.float32))
-    rgb = sh_eval_gathered(coeff, 0, c.shape[0], d, ok, clamp)
+    if dr.is_array_v(coeffs):               # a flat Float (K x 3), e.g. with gradients
+        coeff, count = coeffs, dr.width(coeffs) // 3
+        _order_of(count)
+    else:
+        c = np.asarray(coeffs, dtype=np.float64)
+        if c.ndim != 2 or c.shape[1] != 3:
+            raise ValueError(f"sh_eval: coeffs must have shape (K, 3), got {c.shape}")
+        # Coefficients as an array read by gather, not literals: a new
+        # environment reuses the compiled kernel instead of compiling a fresh one.
+        coeff, count = type(d.x)(c.reshape(-1).astype(np.float32)), c.shape[0]
+    rgb = sh_eval_gathered(coeff, 0, count, d, ok, clamp)
     return backend(d).Array3f(*(dr.select(ok, v, 0.0) for v in rgb))
 
 

@@ -331,3 +331,19 @@ def test_cli_texture_goes_beside_params_json(cli_case):
     bad = _cli(str(tmp / "sphere.xml"), "--target", str(tmp / "target.exr"), "--param", RO,
                "--iters", "1", "--resolution", "16", "--no-progress", "--out", str(tmp / "r"))
     assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1, bad.stderr
+
+
+def test_the_scene_s_own_differentiable_integrator_is_the_one_fitted_through():
+    """deferred and path_ref (plugins subclassing mitsuba.ad's ADIntegrator)
+    are used as the scene has them, settings and all; Mitsuba's C++
+    ``path`` is not differentiable, so a path_ref of its depth stands in."""
+    for integ in ({"type": "deferred", "ibl_specular": "split_sum"},
+                  {"type": "path_ref", "max_depth": 3}):
+        d = scenes.fit_sphere(res=8)
+        d["integrator"] = integ
+        scene = mi.load_dict(d)
+        assert F.gradient_integrator(scene) is scene.integrator(), integ
+    d = scenes.fit_sphere(res=8)
+    d["integrator"] = {"type": "path", "max_depth": 5}
+    stand_in = F.gradient_integrator(mi.load_dict(d))
+    assert type(stand_in).__name__ == "PathRefIntegrator" and "max_depth=5" in str(stand_in)

@@ -301,10 +301,15 @@ def gradient_integrator(scene, max_depth: Optional[int] = None):
     the scene integrator's ``max_depth`` as it prints it, else
     :data:`DEFAULT_MAX_DEPTH`)."""
     import mitsuba as mi
-    from mitsuba.python.ad.integrators.common import ADIntegrator
+    # The plugins subclass mitsuba.ad's ADIntegrator; mitsuba.python.ad's is
+    # another class object of the same code (a check against it alone took
+    # deferred and path_ref for non-differentiable and fitted every scene
+    # through a fresh path_ref)
+    from mitsuba.ad.integrators.common import ADIntegrator
+    from mitsuba.python.ad.integrators.common import ADIntegrator as ADIntegratorPy
 
     own = scene.integrator()
-    if max_depth is None and isinstance(own, ADIntegrator):
+    if max_depth is None and isinstance(own, (ADIntegrator, ADIntegratorPy)):
         return own
     if max_depth is None:
         m = _DEPTH_RE.search(str(own))

@@ -28,7 +28,7 @@ TINY_ENV = "SHADING_BENCH_TINY"
 #: each has ``run_<module>(mode, progress)``, ``all_figures(maps, fig_dir)``
 #: (its ``maps["figures"]`` lists them) and ``report_section(maps,
 #: out_dir)``.  A new family's maps join by adding its module here.
-FAILURE_MAPS = ("ibl_maps", "area_maps", "realtime_maps", "sss_maps", "indirect_maps")
+FAILURE_MAPS = ("ibl_maps", "area_maps", "realtime_maps", "sss_maps", "indirect_maps", "fit_maps")
 
 
 def add_arguments(parser):
@@ -48,9 +48,9 @@ def add_arguments(parser):
     parser.add_argument("--tol", type=float, default=None,
                         help="error tolerance of the recommendation (default: flip 0.05, relmse 0.01)")
     parser.add_argument("--no-stability", action="store_true",
-                        help="skip the stability maps and every family's failure maps "
+                        help="skip the stability maps, every family's failure maps "
                              "(image-based lighting, area lights, shadows, AO, shading "
-                             "frequency, subsurface)")
+                             "frequency, subsurface, indirect light) and the fitting chart")
     add_display_arguments(parser, "the images the rows' FLIP judges", tonemap="none")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--variant", default="llvm_ad_rgb", help="Mitsuba variant (default %(default)s)")

@@ -298,6 +298,7 @@ class _CubeStack:
             padded = pad_texels(lv, self.res[k], m) if self.pad else lv
             base = int(self.offsets[k]) + 3 * dr.arange(m.UInt32, dr.width(padded))
             for c in range(3):
+                # in bounds: the level's own padded texels, at its offset
                 dr.scatter(flat, padded[c], base + c)
         out.data = flat
         return out
@@ -504,7 +505,7 @@ def _irradiance_texels(m, weighted, omega, res):
         cos = dr.maximum(dr.dot(dr.gather(m.Array3f, nrm, t), dr.gather(m.Array3f, omega, q)), 0.0)
         # in bounds: q < Q, as above
         part = dr.block_sum(dr.gather(m.Array3f, weighted, q) * cos, Q)
-        dr.scatter(E, part, dr.arange(m.UInt32, count) + a)
+        dr.scatter(E, part, dr.arange(m.UInt32, count) + a)   # in bounds: a + count <= T
         if not dr.grad_enabled(weighted):
             dr.eval(E)                  # one chunk at a time in memory
     return E
@@ -656,6 +657,7 @@ def _prefilter_levels(m, source, params):
             part = _prefilter_texels(
                 m, nd, alpha, n_k, u1, u2, source, n_mips, omega_p, lod_bias, first=a, level=k,
                 rotate=bool(rough > ROTATE_ROUGHNESS_MIN))
+            # in bounds: the chunk's texels a .. a + len(nd) - 1 of the level
             dr.scatter(texels, part, dr.arange(m.UInt32, nd.shape[0]) + a)
             if not track:
                 dr.eval(texels)         # one chunk at a time in memory

@@ -326,7 +326,7 @@ def sh_project_dr(radiance, order, n=N_PROJECT, like=None, supersample=SUPERSAMP
     for k in range(K):
         yk = m.Float(Yw[k].astype(np.float32))
         for c in range(3):
-            dr.scatter(flat, dr.sum(yk * L[c]), m.UInt32(3 * k + c))
+            dr.scatter(flat, dr.sum(yk * L[c]), m.UInt32(3 * k + c))  # in bounds: < 3 K
     return flat
 
 

@@ -58,8 +58,10 @@ METHODS = Methods()
 SCENES = ("area_rectangle", "ao_sky", "cornell_pbr", "interior")
 
 #: Camera rays per pixel of the deferred configurations: 1 (aliased edges,
-#: the real-time case), 4 (the other families' setting), 16.
-CAMERA_SPP_FULL = (1, 4, 16)
+#: the real-time case), 2 (where best_ssr meets issue 24's goal on
+#: cornell_pbr: FLIP 0.059 at 0.28x path_ref's time for it), 4 (the other
+#: families' setting), 16.
+CAMERA_SPP_FULL = (1, 2, 4, 16)
 CAMERA_SPP_QUICK = (1, 4)
 
 #: The deferred configurations, one setting per part, from cheap to

@@ -157,6 +157,9 @@ def chart(maps: dict, path: str) -> str:
             ax.annotate(label, (c["s_per_iter"], c["error"]), fontsize=7,
                         xytext=(4, 4), textcoords="offset points")
         ax.set_xscale("log")
+        xs = [c["s_per_iter"] for c in maps[kind].values()]
+        ax.set_xlim(min(xs) / 2.0, max(xs) * 8.0)      # room for the labels
+        ax.xaxis.set_minor_formatter(plt.NullFormatter())
         ax.set_xlabel("seconds per iteration")
         ax.set_ylabel(ylabel)
         ax.set_title("fitting the %s" % kind, fontsize=9)

@@ -1,9 +1,11 @@
 """The fitting chart (shading.tools.bench.fit_maps) in 'tiny' mode: it
 runs through path_ref and deferred, its figure and report section are
-written, and the environment fit through deferred moves the texels toward
-the truth (its gradients reach them: issue 25.5).  The figures' accuracy
-is the full and quick runs' business (REPORT.md); at 'tiny' (2 steps,
-8-pixel views) only the direction of the first steps is checked."""
+written, and the environment fit through deferred lowers its loss.  That
+last check is the plumbing only: the background's pixels see the
+environment directly, so the loss falls even without the gradients
+through sh and split_sum (tests/test_env_gradients.py checks those,
+against central differences).  The figures' accuracy is the full and
+quick runs' business (REPORT.md)."""
 import os
 
 import numpy as np

@@ -383,6 +383,13 @@ def all_figures(maps: dict, fig_dir: str) -> Dict[str, str]:
 
 
 # ------------------------------------------------------------ report
+def _pair_table(corner, rows, columns, a, b):
+    """A map's table whose cells are two grids side by side, "a / b"."""
+    return markdown_table(corner, ["%g" % c for c in columns], [
+        ("%g" % r, ["%.3f / %.3f" % (a[i, j], b[i, j]) for j in range(len(columns))])
+        for i, r in enumerate(rows)])
+
+
 def report_section(maps: dict, out_dir: str) -> str:
     figs = maps.get("figures", {})
     m = maps.get("leak")
@@ -416,10 +423,8 @@ def report_section(maps: dict, out_dir: str) -> str:
                  "against mc (%d spp, twice; its noise: %s). Cells: box-projected / distant "
                  "lookup rel. L1.\n" % (p["image"][0], p["image"][1], p["mc_spp"],
                                          ", ".join("%.3f" % n for n in p["noise"])))
-        L += markdown_table("offset \\ roughness", ["%g" % r for r in p["roughness"]], [
-            ("%g" % o, ["%.3f / %.3f" % (p["projected"][i, j], p["distant"][i, j])
-                        for j in range(len(p["roughness"]))])
-            for i, o in enumerate(p["offsets"])])
+        L += _pair_table("offset \\ roughness", p["offsets"], p["roughness"], p["projected"],
+                         p["distant"])
         L.append("")
     q = maps.get("ssr")
     if q:
@@ -432,10 +437,8 @@ def report_section(maps: dict, out_dir: str) -> str:
                  "`ssr_thickness` (rows). Cells: rel. L1 with `ssr_fallback` = environment / "
                  "probes.\n" % (q["image"][0], q["image"][1], q["panel"], q["mc_spp"],
                                  ", ".join("%.2f" % v for v in q["onscreen"])))
-        L += markdown_table("thickness \\ tilt", ["%g" % t for t in q["tilts"]], [
-            ("%g" % t, ["%.3f / %.3f" % (q["environment"][i, j], q["probes"][i, j])
-                        for j in range(len(q["tilts"]))])
-            for i, t in enumerate(q["thickness"])])
+        L += _pair_table("thickness \\ tilt", q["thickness"], q["tilts"], q["environment"],
+                         q["probes"])
         L.append("")
     c = maps.get("contact")
     if c:

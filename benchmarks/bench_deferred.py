@@ -8,7 +8,8 @@ pixel.  Per configuration, on the same scene and resolution:
   (the defaults), ``irradiance_map`` + ``split_sum``, ``mc`` + ``mc`` at
   ``env_samples`` 16; and the defaults on ``lights_showcase`` (punctual
   lights plus one area light, no environment); ``none`` + ``none`` (the
-  G-buffer and the camera-visible emission alone) as the floor;
+  G-buffer and the camera-visible emission alone) as the floor; the
+  defaults with ``ao = material`` (a glTF asset's occlusion texture);
 - against ``path_ref`` at max_depth 2 (direct lighting: deferred's truth)
   and 1 spp.
 
@@ -25,7 +26,7 @@ once per environment, is printed apart, from ``deferred``'s ``timings()``
 of the first render; warm frames hit its cache.
 
 Usage: python benchmarks/bench_deferred.py [--res 256x112] [--pairs 7]
-       [--quick] [--scene ibl_grid] [--prefilter-res N] [--variant V]
+       [--quick] [--scene ibl_grid | ASSET.gltf] [--prefilter-res N] [--variant V]
        [--out results.json]
 Writes nothing unless --out.
 """
@@ -50,6 +51,7 @@ CONFIGS = (
     ("mc + mc, env_samples 16", "ibl_grid", {"ibl_diffuse": "mc", "ibl_specular": "mc",
                                              "env_samples": 16}),
     ("none + none (G-buffer only)", "ibl_grid", {"ibl_diffuse": "none", "ibl_specular": "none"}),
+    ("defaults, ao = material", "ibl_grid", {"ao": "material"}),
     ("lights_showcase (defaults)", "lights_showcase", {}),
 )
 
@@ -60,7 +62,16 @@ SPP = 1
 
 
 def scene_dict(name, width, height):
-    """Scene ``name`` of ``scenes`` (any builder taking res, spp, max_depth)."""
+    """Scene ``name`` of ``scenes`` (any builder taking res, spp, max_depth),
+    or a glTF file (``.gltf`` / ``.glb``: its own lights, or the studio
+    environment)."""
+    from shading.tools.bench.scenes import is_gltf
+    if is_gltf(name):
+        import warnings
+        from shading.tools import gltf
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", gltf.GltfWarning)
+            return gltf.load_gltf(name, resolution=(width, height), spp=SPP, max_depth=REF_DEPTH)
     import scenes
     d = getattr(scenes, name)(res=(width, height), spp=SPP, max_depth=REF_DEPTH)
     d["sensor"]["film"].update(width=width, height=height)
@@ -114,8 +125,9 @@ def main(argv=None):
                     help="interleaved pairs per configuration (default 7; --quick 3)")
     ap.add_argument("--quick", action="store_true", help="a smaller, shorter run")
     ap.add_argument("--scene", default="ibl_grid",
-                    help="scene of the IBL configurations (a scenes builder; default "
-                         "%(default)s under sky.exr); lights_showcase is always run too")
+                    help="scene of the IBL configurations (a scenes builder or a .gltf / "
+                         ".glb file; default %(default)s under sky.exr); lights_showcase is "
+                         "always run too")
     ap.add_argument("--variant", default="llvm_ad_rgb", help="Mitsuba variant (default %(default)s)")
     ap.add_argument("--prefilter-res", type=int, default=None,
                     help="deferred's prefilter_res (default: the integrator's own)")

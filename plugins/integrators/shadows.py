@@ -265,9 +265,12 @@ def intersect_skipping(scene, ray, table, active):
     si = scene.ray_intersect(ray, active=active)
     if table is None:
         return si
+    # inside a symbolic region (deferred's per-pixel conditional) no lane
+    # can be read: every pass runs, masked
+    symbolic = dr.flag(dr.JitFlag.SymbolicScope)
     for _ in range(SKIP_MAX):
         skip = _skipped(table, si.shape, active & si.is_valid())
-        if not dr.any(skip):
+        if not symbolic and not dr.any(skip):
             break
         nxt = scene.ray_intersect(si.spawn_ray(ray.d), active=skip)
         si[skip] = nxt

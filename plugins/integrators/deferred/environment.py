@@ -54,8 +54,11 @@ class ShIrradiance(Off):
         return ("sh", s.sh_order, s.sh_window)
 
     def precompute(self, radiance, s):
-        return _sh.sh_windowed(_sh.sh_irradiance_coeffs(
+        """The coefficients as a flat Float (row-major (K, 3)), made once:
+        the frames read them by gather without a copy from the host."""
+        c = _sh.sh_windowed(_sh.sh_irradiance_coeffs(
             _sh.sh_project(radiance, s.sh_order, like=mi.Float)), s.sh_window)
+        return mi.Float(np.asarray(c, dtype=np.float32).reshape(-1))
 
     def attached(self, data, radiance, s):
         """The coefficients as a flat Float carrying the gradient of the
@@ -313,12 +316,13 @@ def shade(g, si, env, occ=1.0):
     def approximated_light(si):
         return adapter_light(g, si, irradiance if diffuse.deterministic else None, pref, occ)
 
-    if g.ad:
+    if not g.nested:
         return out + approximated_light(si)
-    # Primal frames: a symbolic conditional on the lanes with a surface, so
-    # that Dr.Jit's LLVM backend skips the SIMD packets of background (most
-    # of an asset's frame) instead of computing them masked; the same
-    # values.  (Nothing in here evaluates eagerly: no host reads.)
+    # Primal frames not shaded per pixel: a symbolic conditional on the
+    # lanes with a surface, so that Dr.Jit's LLVM backend skips the SIMD
+    # packets of background (most of an asset's frame) instead of computing
+    # them masked; the same values.  (Nothing in here evaluates eagerly: no
+    # host reads.)
     return out + dr.if_stmt((si,), valid, lambda si: approximated_light(si),
                             lambda si: dr.zeros(mi.Spectrum, dr.width(valid)),
                             mode="symbolic", label="deferred environment")

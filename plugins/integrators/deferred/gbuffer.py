@@ -65,11 +65,22 @@ class GBuffer:
     indirect: Optional[Any] = None
     #: the baked reflection probe (indirect_specular = probes), or None
     reflection: Optional[Any] = None
+    #: whether the parts run in symbolic conditionals of their own on the
+    #: lanes they shade (primal frames not shaded per pixel: inside the
+    #: per-pixel conditional they would only repeat its test)
+    nested: bool = False
+    #: whether the lanes are shaded inside the per-pixel conditional
+    #: (DeferredIntegrator._per_pixel), where no lane may read another's
+    per_pixel: bool = False
 
     def replicated(self, si, active, n):
         """n copies of every shading point, lane i n + j for point i, copy j
         (gathered: the copies are the same interactions, attached):
         (si, active & valid, src, j)."""
+        if self.per_pixel:
+            raise RuntimeError("deferred: n copies of each hit inside the per-pixel "
+                               "conditional; DeferredIntegrator._per_pixel must exclude "
+                               "this configuration")
         return replicated_hits(si, active, n)
 
     def lattice_2d(self, src, j, n, g):

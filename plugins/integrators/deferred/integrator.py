@@ -252,7 +252,8 @@ from plugins.integrators.deferred import occlusion as _occlusion
 from plugins.integrators.deferred import punctual as _punctual
 from plugins.integrators.deferred import subsurface as _subsurface
 from plugins.integrators.deferred.gbuffer import GBuffer, RenderState
-from plugins.integrators.deferred.materials import MODEL_SUBSURFACE, Materials, SceneMaterials
+from plugins.integrators.deferred.materials import (MODEL_OTHER, MODEL_SUBSURFACE, Materials,
+                                                    SceneMaterials)
 from plugins.integrators.deferred.settings import PLUGIN, DeferredSettings, docstring_table
 from plugins.integrators.deferred.subsurface import curvature_gbuffer
 from plugins.integrators.deferred.visibility import LightVisibility
@@ -491,19 +492,29 @@ class DeferredIntegrator(ADIntegrator):
         """The surface the camera ray sees (behind area emitters when they
         are hidden, through the lanes a ``mask`` lets pass), as path_ref
         finds it."""
+        pi = self._first_preliminary(scene, ray, active)
+        flags = self._hit_flags()
+        si = pi.compute_surface_interaction(ray, ray_flags=flags)
+        if surfaces.has_mask:
+            si, pi = self._through_masks(scene, ray, si, pi, active, sampler, surfaces, flags)
+        return si, pi
+
+    def _first_preliminary(self, scene, ray, active):
+        """The camera ray's preliminary hit, behind area emitters when they
+        are hidden."""
         pi = scene.ray_intersect_preliminary(ray, coherent=True, active=active)
         if self.s.hide_emitters:
             skip = active & pi.is_valid() & (pi.shape.emitter() != None)  # noqa: E711
             si_skip = pi.compute_surface_interaction(ray, mi.RayFlags.Minimal, skip)
             pi_behind = self.skip_area_emitters(scene, si_skip.spawn_ray(ray.d), True, skip)
             pi[skip] = pi_behind
+        return pi
+
+    def _hit_flags(self):
         flags = mi.RayFlags.All
         if self.s.sss == "preintegrated":
             flags = flags | mi.RayFlags.dNSdUV          # the curvature's dn/du, dn/dv
-        si = pi.compute_surface_interaction(ray, ray_flags=flags)
-        if surfaces.has_mask:
-            si, pi = self._through_masks(scene, ray, si, pi, active, sampler, surfaces, flags)
-        return si, pi
+        return flags
 
     def _through_masks(self, scene, ray, si, pi, active, sampler, surfaces, flags):
         """Stochastic transparency: a lane whose hit has opacity alpha
@@ -542,14 +553,79 @@ class DeferredIntegrator(ADIntegrator):
     def _shade(self, scene, sampler, ray, active, ad):
         """G-buffer -> emission -> AO -> lighting at the shading frequency
         -> the subsurface pass."""
-        s = self.s
         state = self._render_state(scene)
+        if not ad and self._per_pixel(scene, state):
+            return self._shade_branched(scene, sampler, ray, active, state)
         si, pi = self._first_hit(scene, ray, active, sampler, state.surfaces)
+        return self._shade_hits(scene, sampler, ray, active, ad, state, si, pi, nested=not ad)
+
+    def _per_pixel(self, scene, state) -> bool:
+        """Whether each lane's shading reads nothing but its own hit, so
+        that it can run inside one conditional: no screen-space pass
+        (SSAO / GTAO, screen-space subsurface, SSR), no mask (its layers
+        are peeled while any lane passes), and none of the estimators that
+        widen the wavefront with n copies of each hit
+        (GBuffer.replicated: ray-traced AO, area lights' samples and
+        stochastic shadows, the environment's Monte Carlo parts, which
+        also light the BSDFs no real-time model covers)."""
+        s = self.s
+        if s.ao in ("ssao", "gtao", "raytraced") or s.sss == "screen_space" \
+                or _indirect.SPECULAR[s.indirect_specular].screen_space \
+                or (state.surfaces and state.surfaces.has_mask):
+            return False
+        if any(not _punctual.is_punctual(e) and not e.is_environment() for e in scene.emitters()):
+            return False
+        if scene.environment() is not None and (
+                _environment.DIFFUSE[s.ibl_diffuse].monte_carlo
+                or _environment.SPECULAR[s.ibl_specular].monte_carlo
+                or MODEL_OTHER in state.models):
+            return False
+        return True
+
+    def _shade_branched(self, scene, sampler, ray, active, state):
+        """Primal frames shaded per pixel: every hit's shading (its
+        interaction, wrappers, emission, lighting) in one symbolic
+        conditional on the lanes with a surface, so that Dr.Jit's LLVM
+        backend skips the SIMD packets of background (most of an asset's
+        frame) instead of computing them masked; the background lanes
+        evaluate the environment's emission alone.  The same values as
+        the plain form (nothing inside evaluates eagerly)."""
+        pi = self._first_preliminary(scene, ray, active)
+        hit = active & pi.is_valid()
+        flags = self._hit_flags()
+
+        def surface(sampler, pi):
+            si = pi.compute_surface_interaction(ray, ray_flags=flags)
+            L, _ = self._shade_hits(scene, sampler, ray, hit, False, state, si, pi,
+                                    nested=False)
+            return sampler, L
+
+        def background(sampler, pi):
+            si = pi.compute_surface_interaction(ray, mi.RayFlags.Minimal)
+            return sampler, self._camera_emission(scene, si, active)
+
+        _, L = dr.if_stmt((sampler, pi), hit, surface, background, mode="symbolic",
+                          label="deferred surfaces")
+        return L, hit
+
+    def _camera_emission(self, scene, si, active):
+        """The emitters' radiance toward the camera (0 for a hidden
+        environment; hidden area emitters were skipped)."""
+        show = mi.Bool(active)
+        if self.s.hide_emitters:
+            show &= si.is_valid()
+        return mi.Spectrum(finite(si.emitter(scene).eval(si, show)))
+
+    def _shade_hits(self, scene, sampler, ray, active, ad, state, si, pi, nested):
+        """The radiance toward the camera of the hits ``si`` / ``pi``;
+        ``nested``: the parts run in symbolic conditionals of their own on
+        their lanes (primal frames not shaded per pixel)."""
+        s = self.s
         valid = active & si.is_valid()
         bsdf = si.bsdf(ray)
         resolved = None
         if state.surfaces:              # normal maps, two-sided, masks: the material inside
-            resolved = state.surfaces.resolve(si, bsdf, valid, symbolic=not ad)
+            resolved = state.surfaces.resolve(si, bsdf, valid, symbolic=nested)
             si, bsdf = resolved.si, resolved.bsdf
         env_cache = self._cache
         env = scene.environment()
@@ -560,18 +636,24 @@ class DeferredIntegrator(ADIntegrator):
                     materials=Materials(scene, bsdf, state.models), ad=ad,
                     env_cache=env_cache,
                     indirect=self._indirect, reflection=self._reflection,
-                    warned=self._warned, resolved=resolved)
+                    warned=self._warned, resolved=resolved, nested=nested,
+                    per_pixel=not nested and not ad)
 
         # ---------------------- Emission toward the camera ----------------------
-        show = mi.Bool(active)
-        if s.hide_emitters:
-            show &= si.is_valid()               # hidden environment (area: skipped)
-        Le = mi.Spectrum(finite(si.emitter(scene).eval(si, show)))
+        Le = self._camera_emission(scene, si, active)
         L = dr.zeros(mi.Spectrum, dr.width(valid))     # all but the emitters' emission
         if scene_has_emissive_bsdf(scene):
             front = valid & (mi.Frame3f.cos_theta(si.wi) > 0)
-            Le_mat = mi.Spectrum(bsdf.eval_attribute_3("emissive", si, front))
-            L += finite(dr.select(front, Le_mat, 0.0))
+
+            def emission(si, bsdf):
+                return finite(dr.select(front, mi.Spectrum(
+                    bsdf.eval_attribute_3("emissive", si, front)), 0.0))
+            if nested:          # the emissive texture read on the front lanes only
+                L += dr.if_stmt((si, bsdf), front, emission,
+                                lambda si, bsdf: dr.zeros(mi.Spectrum, dr.width(valid)),
+                                mode="symbolic", label="deferred emission")
+            else:
+                L += emission(si, bsdf)
 
         # ------------------- Lighting, at the shading frequency -----------------
         occ = _occlusion.occlusion(g)

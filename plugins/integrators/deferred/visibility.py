@@ -21,6 +21,7 @@ class LightVisibility:
         self.raytraced = settings.shadows == "raytraced"
         self._objects = settings.shadows not in ("raytraced", "none")
         self._cache = {}
+        self._of = {}           # id(emitter) -> its technique, this render's
         self.contact = None
         if settings.contact_shadows and sensor is not None:
             self.contact = _shadows.ContactShadows(scene, sensor, settings.contact_length,
@@ -32,9 +33,13 @@ class LightVisibility:
         return self._objects and not e.is_environment()
 
     def shadow(self, scene, e):
-        """The shadow technique of emitter ``e``, built once per render."""
-        return _shadows.build_shadow(self.s.shadows, scene, describe_emitter(e),
-                                     cache=self._cache, **self.s.shadow_options)
+        """The shadow technique of emitter ``e``, built once per render
+        (and found again without reading the scene: the shading may run
+        in a symbolic conditional, where no host read is allowed)."""
+        if id(e) not in self._of:
+            self._of[id(e)] = _shadows.build_shadow(self.s.shadows, scene, describe_emitter(e),
+                                                    cache=self._cache, **self.s.shadow_options)
+        return self._of[id(e)]
 
     def precompute(self, scene) -> float:
         """Build every light's map or volume (and the contact shadows'

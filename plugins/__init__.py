@@ -25,7 +25,7 @@ _KINDS = {
 MODULES = {
     "bsdfs": ("blinn_phong", "ggx_random_walk", "lambert", "pbr", "phong", "subsurface"),
     "emitters": ("area_light", "directional_light", "point_light", "spot_light"),
-    "integrators": ("ambient_occlusion", "deferred", "path_ref"),
+    "integrators": ("ambient_occlusion", "deferred", "denoised", "path_ref"),
     "textures": ("product",),
 }
 

@@ -15,6 +15,8 @@ Entry points (imported lazily):
 - :func:`recommend` measures a scene's candidate integrator configurations
   and picks the cheapest within an error tolerance
   (:mod:`shading.tools.recommend`).
+- :func:`denoise` denoises a box-filtered render with Open Image Denoise
+  (the optional package pyoidn; :mod:`shading.tools.denoise`).
 """
 from .boot import llvm, moved
 
@@ -29,6 +31,7 @@ _LAZY = {
     "fit": ("shading.tools.fit", "fit"),
     "load_gltf": ("shading.tools.gltf", "load_gltf"),
     "recommend": ("shading.tools.recommend", "recommend"),
+    "denoise": ("shading.tools.denoise", "denoise"),
 }
 
 

@@ -134,7 +134,7 @@ def xml_defaults(path: str) -> dict:
     return {d.get("name"): d.get("value") for d in root.findall("default") if d.get("name")}
 
 
-def _load_builder(name: str, resolution, spp, max_depth):
+def _load_builder(name: str, resolution, spp, max_depth, box_filter=False):
     import mitsuba as mi
 
     scenes = _scenes_module()
@@ -152,12 +152,13 @@ def _load_builder(name: str, resolution, spp, max_depth):
         raise SceneError("scene %r has no max_depth parameter, so max_depth %d cannot be "
                          "applied" % (name, max_depth))
     try:
-        return mi.load_dict(builder(**kwargs))
+        d = builder(**kwargs)
+        return mi.load_dict(with_box_filter(d) if box_filter else d)
     except Exception as e:
         raise SceneError("cannot load scene %r: %s" % (name, one_line(e))) from None
 
 
-def _load_file(path: str, resolution, spp, max_depth, environment=None):
+def _load_file(path: str, resolution, spp, max_depth, environment=None, box_filter=False):
     import mitsuba as mi
 
     if not os.path.isfile(path):
@@ -180,7 +181,14 @@ def _load_file(path: str, resolution, spp, max_depth, environment=None):
                              "max_depth %d cannot be applied" % (path, max_depth))
         params["max_depth"] = str(int(max_depth))
     try:
+        if box_filter:
+            text = _xml_with_box_filter(path)
+            resolver = mi.file_resolver()
+            resolver.prepend(os.path.dirname(os.path.abspath(path)))   # its relative paths
+            return mi.load_string(text, **params)
         return mi.load_file(path, **params)
+    except ET.ParseError as e:
+        raise SceneError("cannot load scene %s: %s" % (path, e)) from None
     except Exception as e:
         raise SceneError("cannot load scene %s: %s" % (path, one_line(e))) from None
 
@@ -209,7 +217,7 @@ def _load_gltf(path: str, resolution, spp, max_depth, environment="auto"):
 
 def load_scene(spec=None, resolution: Optional[Tuple[int, int]] = None,
                spp: Optional[int] = None, max_depth: Optional[int] = None,
-               environment: Optional[str] = None):
+               environment: Optional[str] = None, box_filter: bool = False):
     """An ``mi.Scene`` from ``spec``: None (``scenes.DEFAULT_SCENE``), a
     scene name (``scenes.all_names()``), an XML or glTF path, a ``mi.load_dict``
     dictionary or an ``mi.Scene`` (adjusted in place).
@@ -221,7 +229,10 @@ def load_scene(spec=None, resolution: Optional[Tuple[int, int]] = None,
     the scene derives from them follows.  ``max_depth`` needs a scene that
     exposes it (a builder argument or a ``<default name="max_depth">``).
     ``environment`` (an EXR/HDR path) lights a glTF asset instead of the
-    studio environment.  Raises :class:`SceneError` with one line."""
+    studio environment.  ``box_filter``: every film reconstructs with a
+    box filter, whatever the scene declares (a denoiser needs each pixel's
+    noise its own: shading.tools.denoise; a loaded scene cannot be changed).
+    Raises :class:`SceneError` with one line."""
     import mitsuba as mi
 
     if resolution is not None:
@@ -235,9 +246,12 @@ def load_scene(spec=None, resolution: Optional[Tuple[int, int]] = None,
     if kind == "scene":
         if max_depth is not None:
             raise SceneError("max_depth %d cannot be applied to a loaded scene" % max_depth)
+        if box_filter and any(not s.film().rfilter().is_box_filter() for s in spec.sensors()):
+            raise SceneError("a loaded scene's pixel filter cannot be changed to a box filter; "
+                             "load it again from its dict or file")
         scene = spec
     elif kind == "dict":
-        d = dict(spec)
+        d = with_box_filter(spec) if box_filter else dict(spec)
         if max_depth is not None:
             if not isinstance(d.get("integrator"), Mapping):
                 raise SceneError("the scene dict has no integrator dict, so max_depth %d "
@@ -248,10 +262,30 @@ def load_scene(spec=None, resolution: Optional[Tuple[int, int]] = None,
         except Exception as e:
             raise SceneError("cannot load the scene dict: %s" % one_line(e)) from None
     elif kind in ("xml", "gltf"):
-        scene = _load_file(str(spec), resolution, spp, max_depth, environment)
+        scene = _load_file(str(spec), resolution, spp, max_depth, environment, box_filter)
     else:
-        scene = _load_builder(spec, resolution, spp, max_depth)
+        scene = _load_builder(spec, resolution, spp, max_depth, box_filter)
     return set_film_and_sampler(scene, resolution, spp)
+
+
+def with_box_filter(d: Mapping) -> dict:
+    """A copy of the scene dict ``d`` whose films (those of its sensors)
+    reconstruct with a box filter."""
+    d = copy_scene_dict(dict(d))
+    for value in d.values():
+        if isinstance(value, dict) and isinstance(value.get("film"), dict):
+            value["film"]["rfilter"] = {"type": "box"}
+    return d
+
+
+def _xml_with_box_filter(path: str) -> str:
+    """The XML text of ``path`` with every film's rfilter a box filter."""
+    root = ET.parse(path).getroot()
+    for film in root.iter("film"):
+        for rf in list(film.findall("rfilter")):
+            film.remove(rf)
+        ET.SubElement(film, "rfilter", {"type": "box"})
+    return ET.tostring(root, encoding="unicode")
 
 
 def copy_scene_dict(d):

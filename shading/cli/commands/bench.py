@@ -28,7 +28,8 @@ TINY_ENV = "SHADING_BENCH_TINY"
 #: each has ``run_<module>(mode, progress)``, ``all_figures(maps, fig_dir)``
 #: (its ``maps["figures"]`` lists them) and ``report_section(maps,
 #: out_dir)``.  A new family's maps join by adding its module here.
-FAILURE_MAPS = ("ibl_maps", "area_maps", "realtime_maps", "sss_maps", "indirect_maps", "fit_maps")
+FAILURE_MAPS = ("ibl_maps", "area_maps", "realtime_maps", "sss_maps", "indirect_maps", "fit_maps",
+                "denoise_maps")
 
 
 def add_arguments(parser):

@@ -60,6 +60,12 @@ def add_arguments(parser):
                              "(path_ref, deferred, path, ...)")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="an option of --integrator (repeatable), e.g. --set max_depth=2")
+    parser.add_argument("--denoise", nargs="?", const="aux", default=None,
+                        choices=("aux", "color"),
+                        help="denoise the render with Open Image Denoise (the optional "
+                             "package pyoidn): 'aux' (default) with the first non-delta hit's "
+                             "albedo and normal, 'color' with the colour alone; renders with "
+                             "a box pixel filter, which the denoiser needs")
     add_display_arguments(parser)
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
@@ -107,11 +113,12 @@ def parse_resolution(text: str):
     return w, h
 
 
-def load_scene(spec=None, resolution=None, spp=None, max_depth=None, environment=None):
+def load_scene(spec=None, resolution=None, spp=None, max_depth=None, environment=None,
+               box_filter=False):
     """:func:`shading.tools.render.load_scene` with its errors as
     :class:`UserError`; returns ``(scene, label)``."""
     try:
-        return (R.load_scene(spec, resolution, spp, max_depth, environment),
+        return (R.load_scene(spec, resolution, spp, max_depth, environment, box_filter),
                 R.scene_label(spec))
     except R.SceneError as e:
         raise UserError(str(e)) from None
@@ -170,9 +177,15 @@ def run(args) -> int:
     variant = _set_variant(args.variant)
     import drjit as dr
     from shading.tools import imageio
+    if args.denoise:
+        from shading.tools import denoise as D
+        if not D.available():
+            raise UserError("--denoise needs the optional package pyoidn (Intel Open Image "
+                            "Denoise): " + D.EXTRA)
 
     t0 = time.perf_counter()
-    scene, label = load_scene(args.scene, resolution, args.spp, args.max_depth, args.environment)
+    scene, label = load_scene(args.scene, resolution, args.spp, args.max_depth, args.environment,
+                              box_filter=bool(args.denoise))
     load_time = time.perf_counter() - t0
     integrator = None
     if args.integrator:
@@ -201,6 +214,16 @@ def run(args) -> int:
     dr.sync_thread()
 
     image = result["image"]
+    denoised = None
+    if args.denoise:
+        t_d = time.perf_counter()
+        albedo = normal = None
+        if args.denoise == "aux":
+            albedo, normal = D.features(scene, spp=min(result["spp"], 64), seed=args.seed + 7919)
+        t_f = time.perf_counter()
+        image = np.array(image, dtype=np.float32, copy=True)
+        image[:, :, :3] = D.denoise(image[:, :, :3], albedo, normal)
+        denoised = (t_f - t_d, time.perf_counter() - t_f)
     names = R.channel_names(image.shape[2], integrator)
     header = {"comment": "python -m shading render %s: %d spp, seed %d, variant %s"
                          % (label, result["spp"], args.seed, variant)}
@@ -229,6 +252,11 @@ def run(args) -> int:
                                                         "memory": "kept from the last pass"}
                                                        .get(t["probes"], t["probes"]))
                      if t.get("probes") else ""))
+    if denoised is not None:
+        print("  denoised by %s in %.2f s%s" % (
+            "OptiX" if D.backend() == "optix" else "Open Image Denoise", denoised[1],
+            " (albedo and normal of the first non-delta hit: %.2f s)" % denoised[0]
+            if args.denoise == "aux" else ", colour alone"))
     print("wrote %s (channels %s) and %s" % (out, ", ".join(names), png))
     if result["interrupted"]:
         print("interrupted: kept the %d of %d spp rendered before Ctrl-C"

@@ -61,6 +61,9 @@ class Method:
     #: Material model (a :data:`MATERIALS` key) of a material method: only
     #: scenes with a subject material run it.
     material: Optional[str] = None
+    #: Why the method cannot run on this machine (an optional package
+    #: missing), or None: called when a run is planned.
+    check: Optional[Callable[[], Optional[str]]] = None
 
     @property
     def needs_material(self) -> bool:
@@ -81,14 +84,14 @@ class Methods(dict):
     methods holds one table; :mod:`.catalog` lists the tables."""
 
     def method(self, name: str, family: str, knob: str, budgets, quick_budgets, requires=(),
-               description: str = "", material: Optional[str] = None):
+               description: str = "", material: Optional[str] = None, check=None):
         """Decorator adding a build function to this table as a bench method."""
         def deco(fn):
             if name in self:
                 raise ValueError("bench method %r registered twice" % name)
             self[name] = Method(name, family, knob, tuple(budgets), tuple(quick_budgets), fn,
                                 tuple(requires), description or (fn.__doc__ or "").strip(),
-                                material)
+                                material, check)
             return fn
         return deco
 
@@ -191,6 +194,36 @@ SPP_QUICK = (1, 4, 16, 64)
 def _path_ref(scene, d, budget):
     """The project's reference path tracer (Python, path replay), NEE + MIS."""
     return with_integrator(d, {"type": "path_ref", "max_depth": scene.max_depth}), budget
+
+
+def denoiser_missing() -> Optional[str]:
+    """Why the denoised methods cannot run here (pyoidn missing), or None."""
+    from shading.tools import denoise
+    return None if denoise.available() else \
+        "the optional package pyoidn is not installed (%s)" % denoise.EXTRA
+
+
+def denoised(integrator: dict, aux: bool) -> dict:
+    """The ``denoised`` integrator around ``integrator``."""
+    return {"type": "denoised", "integrator": dict(integrator),
+            "aux": "albedo_normal" if aux else "none"}
+
+
+#: spp of the denoised path tracers (their point is few samples)
+SPP_DENOISED = (1, 2, 4, 16, 64)
+SPP_DENOISED_QUICK = (1, 4, 16)
+
+for _aux in (False, True):
+    def _path_ref_denoised(scene, d, budget, _aux=_aux):
+        return with_integrator(d, denoised({"type": "path_ref", "max_depth": scene.max_depth},
+                                           _aux)), budget
+    method("path_ref_oidn" + ("_aux" if _aux else ""), PATH_TRACING, "spp", SPP_DENOISED,
+           SPP_DENOISED_QUICK, requires=("path_ref", "denoised"), check=denoiser_missing,
+           description="path_ref, then Open Image Denoise on the colour%s (time includes "
+                       "%sthe denoiser)" % (
+                           " with the first non-delta hit's albedo and normal" if _aux else
+                           " alone", "the auxiliary images and " if _aux else ""))(
+        _path_ref_denoised)
 
 
 @method("path", PATH_TRACING, "spp", SPP_FULL, SPP_QUICK)
@@ -468,6 +501,10 @@ def unavailable(m: Method, plugins: set, material: Optional[dict] = None) -> Opt
     lacking = [r for r in m.requires if r not in plugins]
     if lacking:
         return "plugin%s %s not written yet" % ("s" if len(lacking) > 1 else "", ", ".join(lacking))
+    if m.check is not None:
+        why = m.check()
+        if why:
+            return why
     if m.material and material is not None:
         return material_error(m.material, material)
     return None

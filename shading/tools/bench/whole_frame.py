@@ -44,7 +44,8 @@ from __future__ import annotations
 
 from typing import Dict
 
-from .registry import SPP_FULL, SPP_QUICK, Methods, with_integrator
+from .registry import (SPP_DENOISED, SPP_DENOISED_QUICK, SPP_FULL, SPP_QUICK, Methods,
+                       denoised, denoiser_missing, with_integrator)
 from .scenes import full_depth
 
 #: The family's name, as it appears in charts and in the report.
@@ -125,6 +126,16 @@ def _deferred_frame(level: str):
 
 for _level in COMBOS:
     _deferred_frame(_level)
+
+
+@METHODS.method("frame_path_ref_oidn", WHOLE_FRAME, "spp", SPP_DENOISED, SPP_DENOISED_QUICK,
+                requires=("path_ref", "denoised"), check=denoiser_missing,
+                description="path_ref at the full reference's depth, then Open Image Denoise "
+                            "with the first non-delta hit's albedo and normal (time includes "
+                            "both)")
+def _frame_path_ref_oidn(scene, d, budget):
+    return with_integrator(d, denoised({"type": "path_ref", "max_depth": full_depth(scene)},
+                                       True)), budget
 
 
 @METHODS.method("frame_path_ref", WHOLE_FRAME, "spp", SPP_FULL, SPP_QUICK, requires=("path_ref",),

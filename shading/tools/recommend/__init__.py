@@ -41,7 +41,12 @@ What it does, for one scene (a name of ``scenes``, an XML or glTF file, a
    runs a ladder of spp (doubling) per multiscatter setting, until the
    tolerance is met or the error stops falling (a biased model's floor);
    with subsurface materials one more ladder with their ``method`` =
-   burley (the Christensen-Burley profile instead of the random walk).  A
+   burley (the Christensen-Burley profile instead of the random walk).
+   Then denoised path tracing (``path_ref`` and Open Image Denoise with
+   the albedo and normal images, the ``denoised`` integrator, its time
+   counted whole) climbs its own ladder, where the optional denoiser is
+   installed and the film has a box filter (a splatting filter defeats the
+   denoiser); ``denoised`` in the result says which, in one sentence.  A
    candidate the integrator cannot render (deferred on a light type it
    does not model) is kept as failed, with its one-line reason.
 4. **Choice.**  The fastest measured candidate within the tolerance; with
@@ -90,7 +95,7 @@ from .reference import (DEFAULT_REF_SPP, MAX_REF_SPP, REF_NOISE_FRACTION,  # noq
                         reference_key, reference_noise)
 from .report import _json_safe, format_table  # noqa: F401
 from .search import (MIN_GAIN, Candidate, Search, _ms_options, _rank,  # noqa: F401
-                     _sss_methods, search_deferred, search_path)
+                     _sss_methods, search_deferred, search_denoised, search_path)
 from .source import DEFAULT_WIDTH, RecommendError, SceneSource, describe_scene  # noqa: F401
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.dirname(
@@ -98,6 +103,21 @@ ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.dirname(
 
 #: Default tolerances: the bench's (shading.tools.bench.metrics).
 DEFAULT_TOL = metrics.DEFAULT_TOL
+
+
+def denoised_verdict(candidates, chosen, metric: str) -> str:
+    """Denoised path tracing in one sentence: chosen, or how close it came
+    and at what cost."""
+    den = [c for c in candidates if c["integrator"].get("type") == "denoised"
+           and np.isfinite(c[metric])]
+    if not den:
+        return "not measured"
+    if chosen is not None and chosen["integrator"].get("type") == "denoised":
+        return "chosen: %d spp of path_ref and Open Image Denoise (%.4f s, %s %.3g)" % (
+            chosen["spp"], chosen["time_s"], metric, chosen[metric])
+    best = min(den, key=lambda c: c[metric])
+    return "tried up to %d spp: best %s %.3g in %.4f s" % (
+        max(c["spp"] for c in den), metric, best[metric], best["time_s"])
 
 
 def indirect_verdict(candidates, chosen, searched: bool, metric: str, tol: float) -> str:
@@ -248,6 +268,7 @@ def recommend(scene=None, flip: Optional[float] = None, relmse: Optional[float] 
             # path_ref first: the fastest of its candidates within tolerance
             # bounds the deferred search (Search.bound)
             search_path(S, ms_opts, sss_methods)
+            search_denoised(S, ms_opts)
             search_deferred(S, fronts, ms_opts)
         except KeyboardInterrupt:
             interrupted = True
@@ -304,6 +325,7 @@ def recommend(scene=None, flip: Optional[float] = None, relmse: Optional[float] 
         "parts": {p: {"options": f["options"], "source": f["source"]} for p, f in fronts.items()},
         "indirect": indirect_verdict(ranked, chosen if ok else None, "indirect" in parts,
                                      metric, float(tol)),
+        "denoised": S.denoised_note or denoised_verdict(ranked, chosen if ok else None, metric),
         "scene_parts": has,
         "materials": checks,
         "material_masks": note_info["materials"],

@@ -54,6 +54,8 @@ def format_table(result: dict, top: int = 8) -> str:
         lines.append("  %s: %s" % (p, f["source"]))
     if result.get("indirect"):
         lines.append("indirect light: %s" % result["indirect"])
+    if result.get("denoised"):
+        lines.append("denoised path tracing: %s" % result["denoised"])
     if result["materials"]:
         lines.append("per material, on its own pixels (%d extra renders, %d reused from the "
                      "search):" % (result.get("note_renders", 0),

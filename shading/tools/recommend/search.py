@@ -90,6 +90,8 @@ class Search:
     candidates: List[Candidate] = field(default_factory=list)
     #: renders made for the per-material notes only (errors, no timing)
     extras: List[Candidate] = field(default_factory=list)
+    #: why denoised path tracing was not a candidate (None: it was)
+    denoised_note: Optional[str] = None
 
     def scene(self, ms, sss_method: Optional[str] = None):
         key = (None if ms is None else frozenset(ms), sss_method)
@@ -269,15 +271,50 @@ def search_path(S: Search, ms_opts, sss_methods=(None,)) -> None:
     ref_ms = ladders[-1]
     ladders += [(ref_ms[0], ref_ms[1], m) for m in sss_methods if m is not None]
     for ms_label, ms, sss_method in ladders:
-        prev, spp = None, 1
-        while spp <= MAX_PATH_SPP:
-            c = S.run(_path_label(spp, ms_label, sss_method), integ, spp, ms_label, ms,
-                      sss_method=sss_method)
-            if c.get("error") or S.done(c):
-                break
-            if prev is not None and not c[S.metric] < prev[S.metric] * (1 - LADDER_MIN_GAIN):
-                break
-            prev, spp = c, spp * 2
+        _ladder(S, lambda spp: _path_label(spp, ms_label, sss_method), integ, ms_label, ms,
+                sss_method)
+
+
+def search_denoised(S: Search, ms_opts) -> None:
+    """Denoised path tracing, the competitor a user would pick: path_ref
+    and Open Image Denoise (with the albedo and normal images) at doubling
+    spp, at the reference's multiscatter setting; where it cannot run,
+    ``S.denoised_note`` says why."""
+    from ..bench.registry import denoised
+    ms_label, ms = (ms_opts or [("as declared", None)])[-1]
+    S.denoised_note = denoised_skipped(S, ms)
+    if S.denoised_note is None:
+        integ = denoised({"type": "path_ref", "max_depth": S.max_depth}, aux=True)
+        _ladder(S, lambda spp: "path_ref + OIDN spp=%d ms=%s" % (spp, ms_label), integ,
+                ms_label, ms, None)
+
+
+def denoised_skipped(S: Search, ms) -> Optional[str]:
+    """Why denoised path tracing is not a candidate here (None: it is): the
+    optional denoiser missing, or a film whose filter splats samples (the
+    denoiser then leaves the noise: shading.tools.denoise)."""
+    from ..denoise import EXTRA, available
+    if not available():
+        return "not tried: the optional package pyoidn is not installed (%s)" % EXTRA
+    film = S.scene(ms).sensors()[0].film()
+    if not film.rfilter().is_box_filter():
+        return ("not tried: the film's %s filter splats samples into neighbouring pixels, "
+                "which the denoiser cannot remove (render with a box filter)"
+                % str(film.rfilter()).split("[")[0].strip())
+    return None
+
+
+def _ladder(S: Search, label, integ: dict, ms_label: str, ms, sss_method) -> None:
+    """``integ`` at doubling spp until the tolerance is met or the error
+    stops falling (a biased model's floor)."""
+    prev, spp = None, 1
+    while spp <= MAX_PATH_SPP:
+        c = S.run(label(spp), integ, spp, ms_label, ms, sss_method=sss_method)
+        if c.get("error") or S.done(c):
+            break
+        if prev is not None and not c[S.metric] < prev[S.metric] * (1 - LADDER_MIN_GAIN):
+            break
+        prev, spp = c, spp * 2
 
 
 def _rank(S: Search) -> List[dict]:

@@ -109,7 +109,16 @@ def test_bench_deferred_prints_finite_ratios():
                          capture_output=True, text=True, timeout=120, cwd=root)
     assert out.returncode == 0, out.stderr[-2000:]
     rows = [l for l in out.stdout.splitlines() if re.search(r"(ibl_grid|lights_showcase)\s", l)]
-    assert len(rows) == 5, out.stdout
+    import importlib.util
+    spec = importlib.util.spec_from_file_location(
+        "bench_deferred", os.path.join(root, "benchmarks", "bench_deferred.py"))
+    bench = importlib.util.module_from_spec(spec)
+    sys.path.insert(0, os.path.join(root, "benchmarks"))
+    try:
+        spec.loader.exec_module(bench)
+    finally:
+        sys.path.remove(os.path.join(root, "benchmarks"))
+    assert len(rows) == len(bench.CONFIGS), out.stdout     # one row per configuration
     for l in rows:
         ratio = float(l.split()[-2])
         assert math.isfinite(ratio) and ratio > 0, l

@@ -664,6 +664,58 @@ def mirror_room(res: Resolution = (48, 36), spp: int = 16, max_depth: int = 8,
     }
 
 
+def light_hall(res: Resolution = (128, 96), spp: int = 16, max_depth: int = 2,
+               lights: int = 16, seed: int = 0, size: float = 40.0,
+               reach: float = 0.75) -> dict:
+    """A hall lit by ``lights`` windowed ``point_light``s (issue 26's
+    many-lights scene): a rough grey ``pbr`` floor (size x size, y = 0)
+    with a 6 x 6 grid of Lambert pillars (boxes 0.6 wide, 3 high) and
+    three metal spheres, the lights on a jittered grid at 0.4-2.5 above
+    the floor, of varied colour and radius: each radius is ``reach`` to
+    2 ``reach`` times the grid spacing (size / sqrt(lights)), so a point
+    of the floor is reached by a few lights whatever their number, and the
+    intensity scales with the spacing squared (the floor's brightness stays
+    the same); 16 lights by default (the tests render every scene under
+    every shadow technique), 256-1024 for benchmarks/bench_many_lights.py.
+    Seeded (``seed``).  The camera stands at one end, above the
+    floor, looking down the hall.  Dict only."""
+    import math
+    import numpy as np
+    mi = _mi()
+    T = mi.ScalarTransform4f
+    n = int(lights)
+    if n < 1:
+        raise ValueError("light_hall: lights must be at least 1, got %r" % (lights,))
+    rng = np.random.default_rng(int(seed))
+    half = 0.5 * float(size)
+    sensor = _sensor([0.0, 3.0, half * 0.95], [0.0, 0.5, -half * 0.3], [0, 1, 0], 60.0, res, spp)
+    sensor["film"]["rfilter"] = {"type": "box"}
+    d = {"type": "scene", "integrator": _integrator(max_depth), "sensor": sensor,
+         "floor": {"type": "rectangle", "to_world": T().rotate([1, 0, 0], -90).scale(half),
+                   "bsdf": _pbr(0.5, 0.0, 0.6)}}
+    for i, x in enumerate(np.linspace(-0.7 * half, 0.7 * half, 6)):
+        for j, z in enumerate(np.linspace(-0.7 * half, 0.7 * half, 6)):
+            d["pillar_%d_%d" % (i, j)] = {"type": "cube", "bsdf": _lambert(0.6),
+                                          "to_world": T().translate([float(x), 1.5, float(z)])
+                                          .scale([0.3, 1.5, 0.3])}
+    for k, x in enumerate((-4.0, 0.0, 4.0)):
+        d["sphere_%d" % k] = {"type": "sphere", "center": [x, 1.0, 4.0 * k - 8.0], "radius": 1.0,
+                              "bsdf": _pbr((0.95, 0.75, 0.45), 1.0, 0.25)}
+    side = max(int(math.ceil(math.sqrt(n))), 1)
+    spacing = float(size) / side
+    cells = rng.permutation(side * side)[:n]
+    for k, c in enumerate(cells):
+        gx, gz = divmod(int(c), side)
+        x = -half + (gx + rng.uniform(0.2, 0.8)) * spacing
+        z = -half + (gz + rng.uniform(0.2, 0.8)) * spacing
+        y = float(rng.uniform(0.4, 2.5))
+        colour = rng.uniform(0.3, 1.0, 3)
+        d["light_%d" % k] = {"type": "point_light", "position": [float(x), y, float(z)],
+                             "radius": float(rng.uniform(1.0, 2.0) * reach * spacing),
+                             "intensity": _rgb(list(colour * 2.0 * spacing ** 2))}
+    return d
+
+
 def reflecting_floor(res: Resolution = (64, 48), spp: int = 16, max_depth: int = 8,
                      roughness: float = 0.0, tilt: float = 0.0,
                      panel_depth: float = 0.05) -> dict:
@@ -977,6 +1029,7 @@ DICT_ONLY: Dict[str, Callable[..., dict]] = {
     "mirror_room": mirror_room,
     "reflecting_floor": reflecting_floor,
     "contact_room": contact_room,
+    "light_hall": light_hall,
 }
 
 

@@ -87,6 +87,22 @@ def read_falloff(plugin, props):
     return radius, epsilon
 
 
+def toward(p_light, p):
+    """(unit direction from ``p`` toward the light at ``p_light``, distance),
+    the squared distance guarded below at lights.D2_MIN."""
+    v = p_light - p
+    dist = dr.sqrt(dr.maximum(dr.squared_norm(v), lights.D2_MIN))
+    return v / dist, dist
+
+
+def punctual_value(intensity, profile, dist, radius, epsilon):
+    """A punctual light's value at distance ``dist``: I * profile * the
+    windowed falloff (shading.models.lights.falloff_windowed); the one
+    formula of point_light, spot_light and deferred's light table
+    (plugins.integrators.deferred.clustered)."""
+    return intensity * (profile * lights.falloff_windowed(dist, radius, epsilon))
+
+
 def dummy_si(it):
     """A surface interaction carrying only ``it``'s time and wavelengths, to
     evaluate a constant texture (intensity, irradiance)."""
@@ -135,6 +151,9 @@ class PunctualLight(mi.Emitter):
                                      unbounded=True)
         self.radius, self.epsilon = read_falloff(self.plugin, props)
         self.m_flags = mi.EmitterFlags.DeltaPosition
+        #: bumped by every parameter change (deferred's light table keeps
+        #: copies of the values: plugins.integrators.deferred.clustered)
+        self.version = 0
 
     # -- hooks --------------------------------------------------------------
     def profile(self, w_emit):
@@ -146,15 +165,13 @@ class PunctualLight(mi.Emitter):
     def _direct(self, it, active):
         """(DirectionSample3f, I * profile * falloff) toward the light."""
         p = mi.Point3f(self.position)
-        v = p - it.p
-        dist = dr.sqrt(dr.maximum(dr.squared_norm(v), lights.D2_MIN))
-        d = v / dist
+        d, dist = toward(p, it.p)
         ds = mi.DirectionSample3f(
             p=p, n=mi.Normal3f(0.0), uv=mi.Point2f(0.0), time=it.time,
             pdf=mi.Float(1.0), delta=mi.Bool(True), d=d, dist=dist,
             emitter=mi.EmitterPtr(self))
-        value = self.intensity.eval(dummy_si(it), active) \
-            * (self.profile(-d) * lights.falloff_windowed(dist, self.radius, self.epsilon))
+        value = punctual_value(self.intensity.eval(dummy_si(it), active), self.profile(-d),
+                               dist, self.radius, self.epsilon)
         return ds, dr.select(active, value, 0.0)
 
     def sample_direction(self, it, sample, active=True):
@@ -229,6 +246,7 @@ class PunctualLight(mi.Emitter):
         # The C++ base applies an updated sampling_weight (the scene then
         # rebuilds its emitter distribution).
         mi.Emitter.parameters_changed(self, keys)
+        self.version = getattr(self, "version", 0) + 1
 
     def to_string(self):
         return ("%s[position=%s, intensity=%s, radius=%g, epsilon=%g]"

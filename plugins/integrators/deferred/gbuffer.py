@@ -34,6 +34,13 @@ class RenderState:
     visibility: Any = None
     surfaces: Any = None
     models: Any = None
+    #: the punctual lights' clusters of this render's camera
+    #: (plugins.integrators.deferred.clustered.Clusters), or None
+    clusters: Any = None
+    #: the scene's emitters by kind, found once per render: punctual ones
+    #: as (index in scene.emitters(), emitter), area ones (None: not yet)
+    punctual: Any = None
+    area: Any = None
 
 
 @dataclass

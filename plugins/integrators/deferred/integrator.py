@@ -267,6 +267,20 @@ __doc__ = __doc__.replace("{parameters}", docstring_table())
 MASK_LAYERS = 8
 
 
+def _emitters_by_kind(scene, state=None):
+    """(punctual emitters as (index in scene.emitters(), emitter), area
+    emitters): the render state's when it has them, else found now."""
+    if state is not None and state.punctual is not None:
+        return state.punctual, state.area
+    punctual, area = [], []
+    for i, e in enumerate(scene.emitters()):
+        if _punctual.is_punctual(e):
+            punctual.append((i, e))
+        elif not e.is_environment():
+            area.append(e)
+    return punctual, area
+
+
 class DeferredIntegrator(ADIntegrator):
     __doc__ = __doc__
 
@@ -397,10 +411,38 @@ class DeferredIntegrator(ADIntegrator):
         if isinstance(sensor, int):
             sensor = scene.sensors()[sensor]
         mats = self._scene_materials(scene)
+        punctual, area = _emitters_by_kind(scene)
         self._state = RenderState(sensor=sensor,
                                   orthographic=str(sensor).startswith("OrthographicCamera"),
                                   visibility=LightVisibility(self.s, scene, sensor),
-                                  surfaces=mats.surfaces, models=mats.models)
+                                  surfaces=mats.surfaces, models=mats.models,
+                                  clusters=self._clusters(scene, sensor, punctual),
+                                  punctual=punctual, area=area)
+        #: the last render's light clusters (None: not culled)
+        self.last_clusters = self._state.clusters
+
+    def _clusters(self, scene, sensor, punctual):
+        """The punctual lights' clusters for this camera
+        (plugins.integrators.deferred.clustered), or None: culling off, no
+        light with a finite radius, a shadow technique or contact shadows
+        (they are per light object, outside the clusters' loop), or a
+        sensor the screen-space camera does not model."""
+        from plugins.integrators.deferred import clustered as _clustered
+        from plugins.integrators import screen_space as _ss
+        s = self.s
+        if s.light_culling != "clustered" or s.shadows not in ("raytraced", "none") \
+                or s.contact_shadows:
+            return None
+        if not any(_clustered.light_bound(e) is not None for _, e in punctual):
+            return None
+        try:
+            cam = _ss.camera_from_sensor(sensor, PLUGIN)
+        except ValueError:
+            return None
+        if getattr(self, "_light_table", None) is None:
+            self._light_table = _clustered.TableCache()
+        return _clustered.build(scene, cam, s.cluster_tile, s.cluster_slices, self._light_table,
+                                punctual)
 
     def render(self, scene, sensor=0, seed=0, spp=0, develop=True, evaluate=True):
         self._use_sensor(scene, sensor)
@@ -573,7 +615,7 @@ class DeferredIntegrator(ADIntegrator):
                 or _indirect.SPECULAR[s.indirect_specular].screen_space \
                 or (state.surfaces and state.surfaces.has_mask):
             return False
-        if any(not _punctual.is_punctual(e) and not e.is_environment() for e in scene.emitters()):
+        if _emitters_by_kind(scene, state)[1]:
             return False
         if scene.environment() is not None and (
                 _environment.DIFFUSE[s.ibl_diffuse].monte_carlo
@@ -610,10 +652,19 @@ class DeferredIntegrator(ADIntegrator):
 
     def _camera_emission(self, scene, si, active):
         """The emitters' radiance toward the camera (0 for a hidden
-        environment; hidden area emitters were skipped)."""
+        environment; hidden area emitters were skipped).  Without area
+        emitters only the environment can be seen: it is evaluated alone,
+        not through a call over every emitter (each of a thousand lights'
+        code traced every frame)."""
         show = mi.Bool(active)
         if self.s.hide_emitters:
             show &= si.is_valid()
+        if not _emitters_by_kind(scene, self._state)[1]:
+            env = scene.environment()
+            if env is None:
+                return dr.zeros(mi.Spectrum, dr.width(show))
+            miss = show & ~si.is_valid()
+            return mi.Spectrum(finite(dr.select(miss, env.eval(si, miss), 0.0)))
         return mi.Spectrum(finite(si.emitter(scene).eval(si, show)))
 
     def _shade_hits(self, scene, sampler, ray, active, ad, state, si, pi, nested):
@@ -688,10 +739,8 @@ class DeferredIntegrator(ADIntegrator):
         approximated environment and the ambient term."""
         s = self.s
         scene = g.scene
-        emitters = list(scene.emitters())
         env = scene.environment()
-        punctual = [e for e in emitters if _punctual.is_punctual(e)]
-        area = [e for e in emitters if not _punctual.is_punctual(e) and not e.is_environment()]
+        punctual, area = _emitters_by_kind(scene, g.state)
         sub = _subsurface.SubsurfacePoint(g, si)
         L = _punctual.shade(g, si, punctual, sub)
         if area:

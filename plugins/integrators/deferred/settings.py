@@ -59,6 +59,13 @@ OPTIONS = (
            "(ray-traced; shadow maps with nearest, PCF or PCSS lookups; shadow volumes of "
            "closed meshes)", choices=SHADOWS),
     *_shadows.OPTIONS,
+    Option("light_culling", "choice", "clustered", "punctual lights with a finite radius "
+           "shaded only in the screen-tile x depth-slice clusters their window reaches "
+           "(Olsson et al. 2012; exact: the window is 0 past the radius), or every light "
+           "everywhere", choices=("clustered", "none")),
+    Option("cluster_tile", "int", 16, "clustered culling: tile side in pixels", lo=1),
+    Option("cluster_slices", "int", 16, "clustered culling: depth slices (exponential)",
+           lo=1),
     Option("contact_shadows", "bool", False, "multiply screen-space contact shadows in"),
     Option("contact_length", "float", 0.1, "contact march length (scene units)", lo=0.0,
            lo_open=True),

@@ -84,13 +84,13 @@ class DenoisedIntegrator(mi.SamplingIntegrator):
         from shading.tools import denoise as D
         if isinstance(sensor, int):
             sensor = scene.sensors()[sensor]
-        film = sensor.film()
-        if not film.rfilter().is_box_filter() and not self._warned:
+        splats = D.splatting_filter(sensor.film())
+        if splats and not self._warned:
             self._warned = True
             warnings.warn("%s: the film's pixel filter (%s) splats samples into neighbouring "
                           "pixels, which correlates their noise: the denoiser will leave most "
                           "of it; use a box filter (<rfilter type=\"box\"/>)"
-                          % (PLUGIN, str(film.rfilter()).split("[")[0].strip()), DenoiseWarning,
+                          % (PLUGIN, splats), DenoiseWarning,
                           stacklevel=2)
         spp = int(spp) or int(sensor.sampler().sample_count())
         t0 = time.perf_counter()

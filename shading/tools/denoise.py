@@ -22,7 +22,6 @@ and :func:`denoise` is for box-filtered images.
 """
 from __future__ import annotations
 
-import time
 from typing import Optional
 
 import numpy as np
@@ -83,6 +82,14 @@ def backend() -> Optional[str]:
     except ImportError:
         pass
     return "oidn" if available() else None
+
+
+def splatting_filter(film) -> Optional[str]:
+    """The name of ``film``'s reconstruction filter when it splats samples
+    into neighbouring pixels (any but a box: the denoiser then leaves the
+    noise, module docstring), else None."""
+    rf = film.rfilter()
+    return None if rf.is_box_filter() else str(rf).split("[")[0].strip()
 
 
 def _image(value, name: str, shape=None) -> np.ndarray:
@@ -235,29 +242,3 @@ def features(scene, spp: int = 4, seed: int = 0, sensor=0, max_delta: int = MAX_
     a = np.array(mi.TensorXf(dr.ravel(albedo), shape=(h, w, 3)))
     nrm = np.array(mi.TensorXf(dr.ravel(normal), shape=(h, w, 3)))
     return a.astype(np.float32), nrm.astype(np.float32)
-
-
-def denoised_render(scene, spp: int = 4, seed: int = 0, integrator=None, aux: bool = True,
-                    quality: str = "high"):
-    """Render ``scene`` (its integrator, or ``integrator``) at ``spp``,
-    compute :func:`features` at the same spp (``aux``) and denoise:
-    {'image', 'noisy', 'albedo', 'normal', 'times': {'render', 'features',
-    'denoise'}} (seconds; the render and features timed to
-    dr.sync_thread()).  The scene's film should use a box filter (module
-    docstring)."""
-    import drjit as dr
-    import mitsuba as mi
-    t0 = time.perf_counter()
-    img = mi.render(scene, integrator=integrator, spp=spp, seed=seed) if integrator is not None \
-        else mi.render(scene, spp=spp, seed=seed)
-    noisy = np.array(img)
-    dr.sync_thread()
-    t1 = time.perf_counter()
-    albedo = normal = None
-    if aux:
-        albedo, normal = features(scene, spp=spp, seed=seed + 7919)
-    t2 = time.perf_counter()
-    out = denoise(noisy, albedo, normal, quality=quality)
-    t3 = time.perf_counter()
-    return {"image": out, "noisy": noisy, "albedo": albedo, "normal": normal,
-            "times": {"render": t1 - t0, "features": t2 - t1, "denoise": t3 - t2}}

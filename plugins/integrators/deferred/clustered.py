@@ -36,6 +36,7 @@ import drjit as dr
 import mitsuba as mi
 import numpy as np
 
+from plugins.integrators._common import first_float
 from shading import bounds
 
 #: Defaults of ``cluster_tile`` (pixels) and ``cluster_slices``.
@@ -43,13 +44,8 @@ TILE = 16
 SLICES = 16
 
 
-def _scalar(v):
-    """A width-1 Dr.Jit value (or a number) as a float."""
-    return float(dr.slice(v)) if dr.is_array_v(v) else float(v)
-
-
 def _vec3(v):
-    return [_scalar(v[i]) for i in range(3)]
+    return [first_float(v[i]) for i in range(3)]
 
 
 def table_entry(e):
@@ -68,8 +64,8 @@ def table_entry(e):
            "radius": float(e.radius), "epsilon": float(e.epsilon), "spot": False,
            "axis": [0.0, 0.0, 1.0], "cos_o": -1.0, "cos_i": -1.0}
     if hasattr(e, "cos_theta_o"):
-        row.update(spot=True, axis=_vec3(e.axis()), cos_o=_scalar(e.cos_theta_o),
-                   cos_i=_scalar(e.cos_theta_i))
+        row.update(spot=True, axis=_vec3(e.axis()), cos_o=first_float(e.cos_theta_o),
+                   cos_i=first_float(e.cos_theta_i))
     elif type(e).profile is not _point_profile():
         return None                      # a punctual subclass with a profile of its own
     return row
@@ -123,9 +119,7 @@ def light_bound(e):
     p = getattr(e, "position", None)
     if r is None or p is None or not math.isfinite(float(r)):
         return None
-    c = np.array([float(dr.slice(p[i])) if dr.is_array_v(p[i]) else float(p[i])
-                  for i in range(3)], dtype=np.float64)
-    return c, float(r)
+    return np.array(_vec3(p), dtype=np.float64), float(r)
 
 
 class Clusters:

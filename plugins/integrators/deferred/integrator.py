@@ -431,9 +431,7 @@ class DeferredIntegrator(ADIntegrator):
         from plugins.integrators import screen_space as _ss
         s = self.s
         if s.light_culling != "clustered" or s.shadows not in ("raytraced", "none") \
-                or s.contact_shadows:
-            return None
-        if not any(_clustered.light_bound(e) is not None for _, e in punctual):
+                or s.contact_shadows or not punctual:
             return None
         try:
             cam = _ss.camera_from_sensor(sensor, PLUGIN)

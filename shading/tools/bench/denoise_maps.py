@@ -211,9 +211,7 @@ def chart(maps: dict, path: str) -> str:
                   "OIDN, %s: raw samples worth / spent" % title, title_size=6,
                   cbar="log2 (worth / spent)")
     fig.tight_layout()
-    fig.savefig(path, dpi=DPI)
-    plt.close(fig)
-    return path
+    return plots.save(fig, path, DPI)
 
 
 def all_figures(maps: dict, fig_dir: str) -> Dict[str, str]:

@@ -167,9 +167,7 @@ def chart(maps: dict, path: str) -> str:
     fig.suptitle("Fitting: speed against accuracy (%d spp a render, targets path_ref %d spp)"
                  % (maps["spp"], maps["target_spp"]), fontsize=9)
     fig.tight_layout()
-    fig.savefig(path, dpi=DPI)
-    plt.close(fig)
-    return path
+    return plots.save(fig, path, DPI)
 
 
 def all_figures(maps: dict, fig_dir: str) -> Dict[str, str]:

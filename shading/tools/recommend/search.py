@@ -293,14 +293,13 @@ def denoised_skipped(S: Search, ms) -> Optional[str]:
     """Why denoised path tracing is not a candidate here (None: it is): the
     optional denoiser missing, or a film whose filter splats samples (the
     denoiser then leaves the noise: shading.tools.denoise)."""
-    from ..denoise import EXTRA, available
+    from ..denoise import EXTRA, available, splatting_filter
     if not available():
         return "not tried: the optional package pyoidn is not installed (%s)" % EXTRA
-    film = S.scene(ms).sensors()[0].film()
-    if not film.rfilter().is_box_filter():
+    splats = splatting_filter(S.scene(ms).sensors()[0].film())
+    if splats:
         return ("not tried: the film's %s filter splats samples into neighbouring pixels, "
-                "which the denoiser cannot remove (render with a box filter)"
-                % str(film.rfilter()).split("[")[0].strip())
+                "which the denoiser cannot remove (render with a box filter)" % splats)
     return None
 
 

@@ -25,6 +25,9 @@ def test_samples_worth_on_the_monte_carlo_rate():
     bumpy = dict(raw)
     bumpy[8] = 0.2                          # 8 spp worse than 4: ignored
     assert M.samples_worth(0.3 / np.sqrt(4), bumpy) == pytest.approx(4, rel=1e-9)
+    # between 8 and 16 spp the curve runs from 4 spp's 0.15 (8 spp's worse
+    # value dropped) to 16 spp's 0.075: slope -1, so FLIP 0.1 is worth 12
+    assert M.samples_worth(0.1, bumpy) == pytest.approx(12.0, rel=1e-9)
 
 
 def test_every_case_builds():

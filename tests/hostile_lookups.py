@@ -255,6 +255,25 @@ def run_plugins():
         dr.eval(f)
     report("gltf textures (bounds only)")
 
+    # ---------------- path_ref's light choice (light tree, power) --------------
+    sys.path.insert(0, os.path.join(ROOT, "tests"))
+    from test_light_sampler import mixed_scene
+    from plugins.integrators.light_sampler import LightChoice
+    scene = mixed_scene()
+    pts = mi.Point3f(a, b, mi.Float(SCALARS * len(SCALARS)))
+    nrm = mi.Vector3f(b, a, a)
+    u = mi.Float((SCALARS * len(SCALARS))[::-1])
+    for kind in ("bvh", "power"):
+        choice = LightChoice(scene, kind)
+        light, pmf = choice._choose(pts, nrm, u, mi.Bool(True))
+        emitter = dr.gather(mi.EmitterPtr, scene.emitters_dr(), light % len(scene.emitters()))
+        report("light_sampler.%s choose" % kind, mi.Float(light), pmf,
+               choice.pmf(pts, nrm, emitter, True))
+        it = dr.zeros(mi.SurfaceInteraction3f, n)
+        it.p = pts
+        ds, w = choice.sample_direction(it, nrm, u, mi.Point2f(u, u), False, True)
+        report("light_sampler.%s sample_direction" % kind, ds.pdf, dr.select(dr.isfinite(w), w, 0))
+
 
 def plant(m):
     """The control: a gather at index 2^31, which the check must report."""

@@ -101,6 +101,17 @@ rr_depth       5       integer >= 1            bounce count from which Russian
 hide_emitters  false   boolean                 camera rays see neither the
                                                environment nor area emitters
                                                (they pass through the latter)
+light_sampler  uniform uniform, power, bvh     how a vertex chooses the light
+                                               it samples: Mitsuba's choice
+                                               (uniform, or by the emitters'
+                                               sampling_weight), by power, or
+                                               by a light BVH that bounds the
+                                               lights' power, position,
+                                               orientation and windowed radius
+                                               (plugins.integrators.
+                                               light_sampler); any choice is
+                                               unbiased, bvh is the one for
+                                               many lights
 ============== ======= ======================= =================================
 """
 from __future__ import annotations
@@ -108,8 +119,9 @@ from __future__ import annotations
 import drjit as dr
 import mitsuba as mi
 
-from plugins.common import check_keys, get_bool, get_int
+from plugins.common import check_keys, get_bool, get_choice, get_int
 from plugins.integrators._common import check_no_geometry_gradients, scene_has_emissive_bsdf
+from plugins.integrators.light_sampler import KINDS as LIGHT_SAMPLERS, ChoiceCache
 from plugins.integrators.surfaces import Surfaces
 from shading.estimators import finite, mis_weight_power, relative_grad
 from mitsuba.ad.integrators.common import RBIntegrator
@@ -184,13 +196,15 @@ def _attached_emitter_sample(scene, ref, ds, em_weight, sample_em, active):
             dr.select(delta_em, dr.replace_grad(ds.d, ds_att.d), ds.d))
 
 
-def _sample_emitter(scene, ref, sample_em, active, ad):
-    """Emitter sampling at ``ref`` (a surface or a scattering vertex) without
-    visibility: the caller casts the shadow ray only where the contribution
-    is non-zero.  In the differential modes (``ad``) the weight and direction
-    are made attached by _attached_emitter_sample.  Returns (ds, em_weight,
-    d_em, active where ds.pdf != 0)."""
-    ds, em_weight = scene.sample_emitter_direction(ref, sample_em, False, active)
+def _sample_emitter(scene, choice, ref, n, u_pick, sample_em, active, ad):
+    """Emitter sampling at ``ref`` (a surface of normal ``n``, or a
+    scattering vertex: n = 0) without visibility, the light chosen by
+    ``choice`` (plugins.integrators.light_sampler) with ``u_pick``: the
+    caller casts the shadow ray only where the contribution is non-zero.
+    In the differential modes (``ad``) the weight and direction are made
+    attached by _attached_emitter_sample.  Returns (ds, em_weight, d_em,
+    active where ds.pdf != 0)."""
+    ds, em_weight = choice.sample_direction(ref, n, u_pick, sample_em, False, active)
     active = active & (ds.pdf != 0)
     d_em = ds.d
     if ad:
@@ -278,13 +292,16 @@ def burley_probe(scene, si, d_rgb, u_axis, u_channel, u_disk, u_pick, active):
 class PathRefIntegrator(RBIntegrator):
     __doc__ = __doc__
 
-    ALLOWED = ("max_depth", "rr_depth", "hide_emitters")
+    ALLOWED = ("max_depth", "rr_depth", "hide_emitters", "light_sampler")
 
     def __init__(self, props):
         check_keys(PLUGIN, props, self.ALLOWED)
         max_depth = get_int(PLUGIN, props, "max_depth", -1, -1)
         rr_depth = get_int(PLUGIN, props, "rr_depth", 5, 1)
         hide = get_bool(PLUGIN, props, "hide_emitters", False)
+        self.light_sampler = get_choice(PLUGIN, props, "light_sampler", "uniform",
+                                        LIGHT_SAMPLERS)
+        self._choices = ChoiceCache()
         # Skip ADIntegrator.__init__ (it re-reads and re-checks the depths
         # with its own messages); the C++ base reads 'hide_emitters'.
         mi.CppADIntegrator.__init__(self, props)
@@ -297,8 +314,8 @@ class PathRefIntegrator(RBIntegrator):
 
     def to_string(self):
         depth = -1 if self.max_depth == INFINITE_DEPTH else self.max_depth
-        return "PathRefIntegrator[max_depth=%d, rr_depth=%d, hide_emitters=%s]" % (
-            depth, self.rr_depth, self.hide)
+        return ("PathRefIntegrator[max_depth=%d, rr_depth=%d, hide_emitters=%s, "
+                "light_sampler=%s]" % (depth, self.rr_depth, self.hide, self.light_sampler))
 
     def render_forward(self, scene, params, sensor=0, seed=0, spp=0):
         check_no_geometry_gradients(PLUGIN, params)
@@ -340,6 +357,10 @@ class PathRefIntegrator(RBIntegrator):
         # ... and the Burley probe only for scenes with a burley one
         burley_scene = any(describe_material(s.bsdf()).get("method") == "burley"
                            for s in sss_shapes)
+        # The light choice of emitter sampling (light_sampler): one more
+        # random number per vertex unless it is Mitsuba's own.
+        choice = self._choices.get(scene, self.light_sampler)
+        own_choice = self.light_sampler != "uniform"
 
         # ----------------------------- Path state -----------------------------
         ray = mi.Ray3f(dr.detach(ray))
@@ -448,7 +469,7 @@ class PathRefIntegrator(RBIntegrator):
             # Emitter hit by the last bounce (or the camera ray): weight it
             # against the chance that emitter sampling at `prev` finds it.
             ds_hit = mi.DirectionSample3f(scene, si=si, ref=prev)
-            em_pdf = scene.pdf_emitter_direction(prev, ds_hit, ~prev_delta)
+            em_pdf = choice.pdf_direction(prev, prev.n, ds_hit, ~prev_delta)
             mis_hit = dr.select(prev_delta, 1.0, mis_weight_power(prev_pdf, em_pdf))
             show = prev_pdf > 0
             if dr.hint(sss, mode="scalar"):
@@ -479,8 +500,10 @@ class PathRefIntegrator(RBIntegrator):
             # where the contribution is non-zero (not for lights behind the
             # surface or outside the BSDF's support).
             active_em = active_next & mi.has_flag(bsdf.flags(), mi.BSDFFlags.Smooth)
+            u_pick = sampler.next_1d() if own_choice else mi.Float(0.0)
             sample_em = sampler.next_2d()
-            ds, em_weight, d_em, active_em = _sample_emitter(scene, si, sample_em, active_em, ad)
+            ds, em_weight, d_em, active_em = _sample_emitter(scene, choice, si, si.n, u_pick,
+                                                             sample_em, active_em, ad)
 
             # ---------------- BSDF evaluation and direction sampling -------------
             sample_1 = sampler.next_1d()
@@ -528,7 +551,8 @@ class PathRefIntegrator(RBIntegrator):
                 it_sc.time = ray.time
                 it_sc.wavelengths = ray.wavelengths
                 nee_sc = scatter & matched & (depth + 1 < self.max_depth)
-                ds_sc, em_sc, d_sc, nee_sc = _sample_emitter(scene, it_sc, sample_em, nee_sc, ad)
+                ds_sc, em_sc, d_sc, nee_sc = _sample_emitter(scene, choice, it_sc, it_sc.n,
+                                                             u_pick, sample_em, nee_sc, ad)
                 ray_sc = mi.Ray3f(p_scatter, ds_sc.d, ray.time, ray.wavelengths)
                 pi_sc = scene.ray_intersect_preliminary(ray_sc, coherent=False, active=nee_sc)
                 si_sc = pi_sc.compute_surface_interaction(ray_sc, mi.RayFlags.Minimal,
@@ -629,6 +653,7 @@ class PathRefIntegrator(RBIntegrator):
                     u_pick = sampler.next_1d()
                     u_exit = sampler.next_2d()
                     u_em_exit = sampler.next_2d()
+                    u_pick_exit = sampler.next_1d() if own_choice else mi.Float(0.0)
                     burley = entering & (bsdf.eval_attribute_1("sss_method", si, entering) > 0.5)
                     inside[burley] = False
                     A_b = bsdf.eval_attribute_3("albedo", si, burley)
@@ -652,7 +677,8 @@ class PathRefIntegrator(RBIntegrator):
                     ior_b = bsdf.eval_attribute_1("sss_ior", si, ok)
                     c_b = 1.0 - bsdf.eval_attribute_1("sss_fresnel_avg", si, ok)
                     # next-event estimation at the exit point
-                    ds_o, em_o = scene.sample_emitter_direction(si_o, u_em_exit, True, ok)
+                    ds_o, em_o = choice.sample_direction(si_o, si_o.n, u_pick_exit, u_em_exit,
+                                                         True, ok)
                     mu_l = dr.dot(si_o.sh_frame.n, ds_o.d)
                     lobe_l = dr.select(mu_l > 0, (1.0 - mi.fresnel(mu_l, ior_b)[0])
                                        / dr.maximum(c_b, 1e-6), 0.0)

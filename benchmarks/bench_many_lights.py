@@ -5,7 +5,7 @@ Per light count: ``deferred`` with clustered culling (the default), with
 ``light_culling = none`` (every light shaded everywhere: one light's code
 per light in the kernel, so only up to ``--max-unculled`` lights), and
 one ``path_ref`` max_depth-2 sample per pixel (its light chosen
-uniformly), each timed warm to ``dr.sync_thread()``, the median of
+uniformly, and by the light BVH: ``light_sampler = bvh``), each timed warm to ``dr.sync_thread()``, the median of
 ``--repeats``; the figure the issue's goal reads is the clustered frame
 over the clustered 1-light frame.  Also: the mean number of lights a
 cluster lists, and whether the culled image equals the unculled one.
@@ -53,9 +53,9 @@ def main(argv=None):
     import scenes
     print("light_hall %dx%d, shadows %s, median of %d warm frames" % (w, h, args.shadows,
                                                                       args.repeats))
-    print("%7s %12s %12s %12s %10s %12s %10s" % ("lights", "clustered s", "unculled s",
-                                                  "path_ref s", "x 1 light", "mean list",
-                                                  "equal"))
+    print("%7s %12s %12s %12s %12s %10s %12s %10s" % ("lights", "clustered s", "unculled s",
+                                                       "path_ref s", "p_ref bvh s", "x 1 light",
+                                                       "mean list", "equal"))
     base = None
     for n in (int(x) for x in args.lights.split(",")):
         scene = mi.load_dict(scenes.light_hall(res=(w, h), lights=n))
@@ -72,9 +72,11 @@ def main(argv=None):
             equal = "%.1e" % (np.abs(img_c - img_u).max() / max(float(img_u.max()), 1e-9))
         ref = mi.load_dict({"type": "path_ref", "max_depth": 2})
         t_p = timed(lambda: mi.render(scene, integrator=ref, spp=1), args.repeats)
+        tree = mi.load_dict({"type": "path_ref", "max_depth": 2, "light_sampler": "bvh"})
+        t_b = timed(lambda: mi.render(scene, integrator=tree, spp=1), args.repeats)
         base = t_c if base is None else base
-        print("%7d %12.4f %12.4f %12.4f %10.2f %12.1f %10s" % (n, t_c, t_u, t_p, t_c / base,
-                                                             mean, equal), flush=True)
+        print("%7d %12.4f %12.4f %12.4f %12.4f %10.2f %12.1f %10s" % (
+            n, t_c, t_u, t_p, t_b, t_c / base, mean, equal), flush=True)
     print("x 1 light: the clustered frame over the first row's; equal: max |culled - "
           "unculled| / max(unculled)")
     return 0

@@ -671,7 +671,8 @@ def light_hall(res: Resolution = (128, 96), spp: int = 16, max_depth: int = 2,
     many-lights scene): a rough grey ``pbr`` floor (size x size, y = 0)
     with a 6 x 6 grid of Lambert pillars (boxes 0.6 wide, 3 high) and
     three metal spheres, the lights on a jittered grid at 0.4-2.5 above
-    the floor, of varied colour and radius: each radius is ``reach`` to
+    the floor and 0.3 or more from every pillar and sphere, of varied
+    colour and radius: each radius is ``reach`` to
     2 ``reach`` times the grid spacing (size / sqrt(lights)), so a point
     of the floor is reached by a few lights whatever their number, and the
     intensity scales with the spacing squared (the floor's brightness stays
@@ -704,11 +705,22 @@ def light_hall(res: Resolution = (128, 96), spp: int = 16, max_depth: int = 2,
     side = max(int(math.ceil(math.sqrt(n))), 1)
     spacing = float(size) / side
     cells = rng.permutation(side * side)[:n]
+    pillars = np.array([(float(x), float(z)) for x in np.linspace(-0.7 * half, 0.7 * half, 6)
+                        for z in np.linspace(-0.7 * half, 0.7 * half, 6)])
+    balls = np.array([(x, 1.0, 4.0 * k - 8.0) for k, x in enumerate((-4.0, 0.0, 4.0))])
     for k, c in enumerate(cells):
         gx, gz = divmod(int(c), side)
-        x = -half + (gx + rng.uniform(0.2, 0.8)) * spacing
-        z = -half + (gz + rng.uniform(0.2, 0.8)) * spacing
-        y = float(rng.uniform(0.4, 2.5))
+        # a light at least 0.3 from every pillar and sphere (its inverse-square
+        # peak on a surface it touched would be a firefly of any sampler)
+        for _ in range(100):
+            x = -half + (gx + rng.uniform(0.2, 0.8)) * spacing
+            z = -half + (gz + rng.uniform(0.2, 0.8)) * spacing
+            y = float(rng.uniform(0.4, 2.5))
+            gap = np.maximum(np.abs(pillars - (x, z)) - 0.3, 0.0)
+            clear = np.min(np.hypot(gap[:, 0], gap[:, 1])) >= 0.3 and \
+                np.min(np.linalg.norm(balls - (x, y, z), axis=1)) >= 1.3
+            if clear:
+                break
         colour = rng.uniform(0.3, 1.0, 3)
         d["light_%d" % k] = {"type": "point_light", "position": [float(x), y, float(z)],
                              "radius": float(rng.uniform(1.0, 2.0) * reach * spacing),

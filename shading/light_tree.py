@@ -179,16 +179,17 @@ def build(b: Bounds):
 
 def pack(t):
     """The nodes of a :func:`build` tree as NODE_FLOATS floats each (flat,
-    node-major): [centre, bounding-sphere radius], [axis, cos theta_o],
-    [sin theta_o, cos theta_e, phi, 1 / reach]."""
+    node-major), three packets: [centre, bounding-sphere radius], [phi,
+    1 / reach, cos theta_e, sin theta_o], [axis, cos theta_o] (a tree of
+    omnidirectional lights reads the first two only)."""
     centre = 0.5 * (t["lo"] + t["hi"])
     r_b = 0.5 * np.linalg.norm(t["hi"] - t["lo"], axis=1)
     theta_o = np.minimum(t["theta_o"], math.pi)
     with np.errstate(divide="ignore"):
         inv_reach = np.where(np.isfinite(t["reach"]), 1.0 / t["reach"], 0.0)
     cols = [centre[:, 0], centre[:, 1], centre[:, 2], r_b,
-            t["axis"][:, 0], t["axis"][:, 1], t["axis"][:, 2], np.cos(theta_o),
-            np.sin(theta_o), np.cos(np.minimum(t["theta_e"], math.pi)), t["phi"], inv_reach]
+            t["phi"], inv_reach, np.cos(np.minimum(t["theta_e"], math.pi)), np.sin(theta_o),
+            t["axis"][:, 0], t["axis"][:, 1], t["axis"][:, 2], np.cos(theta_o)]
     return np.stack(cols, axis=1).astype(np.float32).ravel()
 
 
@@ -264,55 +265,59 @@ class LightTree:
         P = mi.Vector4f
         a = dr.gather(P, self.data, 3 * node, active)
         b = dr.gather(P, self.data, 3 * node + 1, active)
-        c = dr.gather(P, self.data, 3 * node + 2, active)
-        return importance(p, n, mi.Point3f(a.x, a.y, a.z), a.w, mi.Vector3f(b.x, b.y, b.z), b.w,
-                          c.x, c.y, c.z, c.w, self.omni)
+        c = a if self.omni else dr.gather(P, self.data, 3 * node + 2, active)
+        return importance(p, n, mi.Point3f(a.x, a.y, a.z), a.w, mi.Vector3f(c.x, c.y, c.z), c.w,
+                          b.w, b.z, b.x, b.y, self.omni)
 
-    def _step(self, p, n, node, active):
-        """(first child, importance of the first, of the second) of the
-        inner nodes ``node``."""
+    def _word(self, node, active):
+        """The child word of ``node``: its first child, or for a leaf its
+        light with the top bit set."""
         # in bounds: node < self.nodes
-        first = dr.gather(mi.UInt32, self.child, node, active)
-        return first, self._importance(p, n, first, active), \
-            self._importance(p, n, first + 1, active)
+        return dr.gather(mi.UInt32, self.child, node, active)
 
-    def _is_leaf(self, node, active):
-        # in bounds: node < self.nodes
-        return (dr.gather(mi.UInt32, self.child, node, active) >> 31) == 1
+    def _walk(self, p, n, active, choose, state, label):
+        """Walk from the root to a leaf: per inner node, the children's
+        importances i0, i1 and choose(i0, i1, state) -> (take the second?,
+        probability of the step taken, state); returns (leaf's light,
+        probability of the path, 0 where it ended at a node whose children
+        have no importance)."""
+        active = mi.Bool(active)
+        node = dr.zeros(mi.UInt32, dr.width(active))
+        pmf = dr.select(active, mi.Float(1.0), 0.0)
+        word = self._word(node, active)
+
+        def cond(node, pmf, word, state):
+            return active & ((word >> 31) == 0) & (pmf > 0)
+
+        def body(node, pmf, word, state):
+            act = active & ((word >> 31) == 0) & (pmf > 0)
+            i0 = self._importance(p, n, word, act)
+            i1 = self._importance(p, n, word + 1, act)
+            total = i0 + i1
+            second, step, state = choose(i0, i1, total, state)
+            pmf = dr.select(total > 0, pmf * step, 0.0)
+            node = dr.select(second, word + 1, word)
+            word = self._word(node, act)
+            return node, pmf, word, state
+
+        node, pmf, word, state = dr.while_loop((node, pmf, word, state), cond, body,
+                                               label=label)
+        ok = active & ((word >> 31) == 1) & (pmf > 0)
+        return dr.select(ok, word & 0x7FFFFFFF, 0), dr.select(ok, pmf, 0.0)
 
     def sample(self, p, n, u, active=True):
         """(tree light, probability) chosen at points ``p`` of unit normal
         ``n`` with the uniform ``u``; probability 0 where no light has any
         importance there (the light then is meaningless)."""
-        active = mi.Bool(active)
-        node = dr.zeros(mi.UInt32, dr.width(active))
-        pmf = dr.select(active, mi.Float(1.0), 0.0)
-        u = mi.Float(u)
-        leaf = self._is_leaf(node, active)
 
-        def cond(node, pmf, u, leaf):
-            return active & ~leaf & (pmf > 0)
-
-        def body(node, pmf, u, leaf):
-            act = active & ~leaf & (pmf > 0)
-            first, i0, i1 = self._step(p, n, node, act)
-            total = i0 + i1
+        def choose(i0, i1, total, u):
             p0 = i0 / dr.select(total > 0, total, 1.0)
-            go_first = u < p0
-            u = dr.select(go_first, u / dr.maximum(p0, 1e-30),
+            first = u < p0
+            u = dr.select(first, u / dr.maximum(p0, 1e-30),
                           (u - p0) / dr.maximum(1.0 - p0, 1e-30))
-            u = dr.minimum(u, ONE_MINUS_EPS)
-            pmf = dr.select(total > 0, pmf * dr.select(go_first, p0, 1.0 - p0), 0.0)
-            node = dr.select(go_first, first, first + 1)
-            leaf = self._is_leaf(node, act)
-            return node, pmf, u, leaf
+            return ~first, dr.select(first, p0, 1.0 - p0), dr.minimum(u, ONE_MINUS_EPS)
 
-        node, pmf, u, leaf = dr.while_loop((node, pmf, u, leaf), cond, body,
-                                           label="light tree sample")
-        ok = active & leaf & (pmf > 0)
-        # in bounds: node < self.nodes
-        light = dr.gather(mi.UInt32, self.child, node, ok) & 0x7FFFFFFF
-        return dr.select(ok, light, 0), dr.select(ok, pmf, 0.0)
+        return self._walk(p, n, active, choose, mi.Float(u), "light tree sample")
 
     def pmf(self, p, n, light, active=True):
         """The probability that :meth:`sample` at ``p``, ``n`` chooses the
@@ -320,25 +325,11 @@ class LightTree:
         active = mi.Bool(active)
         # in bounds: light < self.size (the caller's tree lights)
         bits = dr.gather(mi.UInt32, self.trail, light, active)
-        node = dr.zeros(mi.UInt32, dr.width(active))
-        pmf = dr.select(active, mi.Float(1.0), 0.0)
-        leaf = self._is_leaf(node, active)
 
-        def cond(node, pmf, bits, leaf):
-            return active & ~leaf & (pmf > 0)
-
-        def body(node, pmf, bits, leaf):
-            act = active & ~leaf & (pmf > 0)
-            first, i0, i1 = self._step(p, n, node, act)
-            total = i0 + i1
+        def choose(i0, i1, total, bits):
             second = (bits & 1) == 1
-            mine = dr.select(second, i1, i0)
-            pmf = dr.select(total > 0, pmf * mine / dr.select(total > 0, total, 1.0), 0.0)
-            node = dr.select(second, first + 1, first)
-            bits = bits >> 1
-            leaf = self._is_leaf(node, act)
-            return node, pmf, bits, leaf
+            step = dr.select(second, i1, i0) / dr.select(total > 0, total, 1.0)
+            return second, step, bits >> 1
 
-        node, pmf, bits, leaf = dr.while_loop((node, pmf, bits, leaf), cond, body,
-                                              label="light tree pmf")
-        return dr.select(active & leaf, pmf, 0.0)
+        return self._walk(p, n, active, choose, bits, "light tree pmf")[1]
+

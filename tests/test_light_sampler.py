@@ -202,13 +202,17 @@ def _seeds(scene, integrator, spp, seeds):
                      for s in seeds])
 
 
-@pytest.mark.parametrize("kind", ["bvh", "power"])
-def test_image_matches_mitsubas_path(kind):
+@pytest.mark.parametrize("kind,direct_calls", [("bvh", 8), ("power", 8), ("bvh", 0)])
+def test_image_matches_mitsubas_path(kind, direct_calls, monkeypatch):
     """path_ref (max_depth 3) with our light choice against Mitsuba's
     ``path`` on the scene of every kind of light: 4 x 4 pixel blocks of
     16 seeds each, z-score of the difference from the seeds' scatter.
-    Breaking the choice's pmf (a factor 0.8 on one side of the walk, or the
-    power pmf used for the MIS of emitters hit) fails it."""
+    The point and spot lights are sampled from the light table, the other
+    emitters by a direct call each, or (``direct_calls`` 0) through the
+    emitter pointer.  Breaking the choice's pmf (a factor 0.8 on one side
+    of the walk, or the power pmf used for the MIS of emitters hit) fails
+    it."""
+    monkeypatch.setattr(LS, "DIRECT_CALLS", direct_calls)
     scene = mixed_scene()
     ours = mi.load_dict({"type": "path_ref", "max_depth": 3, "light_sampler": kind})
     theirs = mi.load_dict({"type": "path", "max_depth": 3})

@@ -29,6 +29,7 @@ import mitsuba as mi
 import numpy as np
 
 from plugins.emitters._common import zero_wavelengths
+from plugins.integrators.light_table import LightTable, table_entry
 from shading import light_tree
 
 #: Values of path_ref's ``light_sampler``.
@@ -135,10 +136,34 @@ def _key(e):
     return (id(e), tuple(bb.min), tuple(bb.max)) if bb.valid() else (id(e),)
 
 
+#: Emitters called one by one (a direct call each, masked to its lanes) up
+#: to this many, instead of through Mitsuba's emitter pointer: a virtual
+#: call traces every emitter of the scene every frame, a thousand Python
+#: lights included (50 ms at 1024 lights).
+DIRECT_CALLS = 8
+
+#: No row of the light table.
+NO_ROW = 0xFFFFFFFF
+
+
+def _is_delta(e):
+    return bool(e.flags() & (int(mi.EmitterFlags.DeltaPosition)
+                             | int(mi.EmitterFlags.DeltaDirection)))
+
+
 class LightChoice:
     """The light choice of ``kind`` (KINDS) in ``scene``: built on the host
     from the emitters (:func:`light_bounds`), used on the device by
-    :meth:`sample_direction` and :meth:`pdf_direction`."""
+    :meth:`sample_direction`, :meth:`pdf_direction` and :meth:`eval_hit`.
+
+    With ``power`` and ``bvh`` the chosen light is also sampled without a
+    call over every emitter: the seed's point and spot lights of constant
+    intensity from the light table (plugins.integrators.light_table, their
+    own formula), the other emitters by a direct call each where they are
+    at most DIRECT_CALLS (else through the emitter pointer); an emitter
+    found by a ray is evaluated the same way (only emitters that can be
+    hit: none in a scene of punctual lights).  ``uniform`` is Mitsuba's
+    scene.sample_emitter_direction and pdf_emitter_direction unchanged."""
 
     def __init__(self, scene, kind):
         if kind not in KINDS:
@@ -165,6 +190,7 @@ class LightChoice:
         ids = np.array(dr.reinterpret_array(mi.UInt32, scene.emitters_dr()), dtype=np.int64)
         lookup = np.zeros(int(ids.max()) + 1, dtype=np.uint32)
         lookup[ids] = np.arange(len(ids))
+        self.ids = ids
         self.lookup_size = len(lookup)
         self.lookup = mi.UInt32(lookup)
         self.local = mi.UInt32(local)
@@ -180,6 +206,18 @@ class LightChoice:
             else:
                 self.dist = mi.DiscreteDistribution(
                     mi.Float(np.array([x["power"] for x in r], dtype=np.float64)))
+        # how each emitter is sampled: a table row, or its own call
+        rows, row_of = [], np.full(len(emitters), NO_ROW, dtype=np.uint32)
+        for i, e in enumerate(emitters):
+            row = table_entry(e)
+            if row is not None:
+                row_of[i] = len(rows)
+                rows.append(row)
+        self.table = LightTable(rows) if rows else None
+        self.row_of = mi.UInt32(row_of)
+        self.called = [(i, e) for i, e in enumerate(emitters) if row_of[i] == NO_ROW]
+        #: the emitters a ray can find
+        self.hittable = [(i, e) for i, e in enumerate(emitters) if not _is_delta(e)]
 
     # ------------------------------------------------------------ device side
     def _choose(self, p, n, u, active):
@@ -204,14 +242,17 @@ class LightChoice:
             pmf = dr.select(bounded, pmf_t / slots, pmf)
         return light, pmf
 
+    def _index(self, emitter, active):
+        """(index in scene.emitters(), mask) of the EmitterPtr ``emitter``."""
+        rid = dr.reinterpret_array(mi.UInt32, emitter)
+        ok = mi.Bool(active) & (emitter != None) & (rid < self.lookup_size)   # noqa: E711
+        # in bounds: rid < len(lookup), checked in ok
+        return dr.gather(mi.UInt32, self.lookup, rid, ok), ok
+
     def pmf(self, p, n, emitter, active):
         """The probability that the choice at p, n takes ``emitter`` (an
         EmitterPtr)."""
-        active = mi.Bool(active) & (emitter != None)    # noqa: E711
-        rid = dr.reinterpret_array(mi.UInt32, emitter)
-        ok = active & (rid < self.lookup_size)
-        # in bounds: rid < len(lookup), checked in ok
-        idx = dr.gather(mi.UInt32, self.lookup, rid, ok)
+        idx, ok = self._index(emitter, active)
         # in bounds: idx < len(scene.emitters()), from the lookup
         local = dr.gather(mi.UInt32, self.local, idx, ok)
         tree = dr.gather(mi.Bool, self.in_tree, idx, ok)
@@ -224,6 +265,57 @@ class LightChoice:
             pmf = dr.select(tree, pmf_t / self.slots, pmf)
         return dr.select(ok, pmf, 0.0)
 
+    def _each(self, pairs, mine, call, active, zero):
+        """Sum over ``pairs`` ((index, emitter)) of call(emitter, lanes),
+        each emitter's lanes those where mine(index) is set: a direct call
+        per emitter up to DIRECT_CALLS of them, else None (the caller uses
+        the emitter pointer)."""
+        if len(pairs) > DIRECT_CALLS:
+            return None
+        out = zero
+        for i, e in pairs:
+            m = active & mine(i)
+            out = call(e, m, out)
+        return out
+
+    def _sample_lights(self, ref, light, sample, active):
+        """(ds, weight) of scene emitter ``light`` (UInt32) at ``ref``."""
+        scene = self.scene
+        width = dr.width(light)
+        ds = dr.zeros(mi.DirectionSample3f, width)
+        w = dr.zeros(mi.Spectrum, width)
+        rest = mi.Bool(active)
+        if self.table is not None:
+            # in bounds: light < len(scene.emitters())
+            row = dr.gather(mi.UInt32, self.row_of, light, active)
+            tab = mi.Bool(active) & (row != NO_ROW)
+            d, p, value, dist = self.table.sample(ref, row, tab)
+            ds.p, ds.d, ds.dist = p, d, dist
+            ds.n = mi.Normal3f(0.0)
+            ds.pdf = dr.select(tab, 1.0, 0.0)
+            ds.delta = mi.Bool(tab)
+            ds.time = ref.time
+            w = dr.select(tab, value, w)
+            rest &= ~tab
+        if self.called:
+            def call(e, m, acc):
+                ds_e, w_e = e.sample_direction(ref, sample, m)
+                acc[0][m] = ds_e
+                acc[1][m] = w_e
+                return acc
+            acc = self._each(self.called, lambda i: light == i, call, rest, [ds, w])
+            if acc is None:
+                # in bounds: light < len(scene.emitters())
+                emitter = dr.gather(mi.EmitterPtr, scene.emitters_dr(), light, rest)
+                ds_v, w_v = emitter.sample_direction(ref, sample, rest)
+                ds[rest] = ds_v
+                w[rest] = w_v
+            else:
+                ds, w = acc
+        # in bounds: light < len(scene.emitters())
+        ds.emitter = dr.gather(mi.EmitterPtr, scene.emitters_dr(), light, active)
+        return ds, w
+
     def sample_direction(self, ref, n, u, sample, test_visibility, active):
         """Like scene.sample_emitter_direction(ref, sample, test_visibility,
         active), the light chosen by this choice with the uniform ``u`` at
@@ -233,10 +325,7 @@ class LightChoice:
             return scene.sample_emitter_direction(ref, sample, test_visibility, active)
         light, pmf = self._choose(ref.p, n, u, mi.Bool(active))
         ok = mi.Bool(active) & (pmf > 0)
-        # in bounds: light < len(scene.emitters())
-        emitter = dr.gather(mi.EmitterPtr, scene.emitters_dr(), light, ok)
-        ds, w = emitter.sample_direction(ref, sample, ok)
-        ds.emitter = emitter
+        ds, w = self._sample_lights(ref, light, sample, ok)
         ok &= (ds.pdf > 0) & dr.isfinite(ds.pdf)
         if test_visibility:
             ok &= ~scene.ray_test(ref.spawn_ray_to(ds.p), ok)
@@ -244,13 +333,36 @@ class LightChoice:
         ds.pdf = dr.select(ok, ds.pdf * pmf, 0.0)
         return ds, dr.select(ok, w / safe, 0.0)
 
+    def _hit_call(self, emitter, active, call, fallback, zero):
+        """call(e, lanes) summed over the emitters a ray can find, each on
+        the lanes where ``emitter`` is it; ``fallback()`` through the
+        pointer where they are more than DIRECT_CALLS."""
+        if not self.hittable:
+            return zero
+        rid = dr.reinterpret_array(mi.UInt32, emitter)
+        active = mi.Bool(active) & (emitter != None)    # noqa: E711
+        out = self._each(self.hittable, lambda i: rid == int(self.ids[i]),
+                         lambda e, m, acc: dr.select(m, call(e, m), acc), active, zero)
+        return fallback(active) if out is None else out
+
+    def eval_hit(self, emitter, si, active):
+        """Like emitter.eval(si, active): the radiance of the emitter a ray
+        found."""
+        if self.kind == "uniform" or self.count == 0:
+            return emitter.eval(si, active)
+        return self._hit_call(emitter, active, lambda e, m: e.eval(si, m),
+                              lambda a: emitter.eval(si, a), mi.Spectrum(0.0))
+
     def pdf_direction(self, ref, n, ds, active):
         """Like scene.pdf_emitter_direction(ref, ds, active): the density of
         sample_direction producing ``ds`` at ref.p of normal ``n``."""
         if self.kind == "uniform" or self.count == 0:
             return self.scene.pdf_emitter_direction(ref, ds, active)
+        if not self.hittable:
+            return mi.Float(0.0)
         active = mi.Bool(active) & (ds.emitter != None)    # noqa: E711
-        pdf = ds.emitter.pdf_direction(ref, ds, active)
+        pdf = self._hit_call(ds.emitter, active, lambda e, m: e.pdf_direction(ref, ds, m),
+                             lambda a: ds.emitter.pdf_direction(ref, ds, a), mi.Float(0.0))
         return dr.select(active, pdf * self.pmf(ref.p, n, ds.emitter, active), 0.0)
 
 

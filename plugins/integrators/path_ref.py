@@ -477,7 +477,7 @@ class PathRefIntegrator(RBIntegrator):
             if dr.hint(self.hide, mode="scalar"):
                 show &= ~((depth == 0) & ~si.is_valid())   # hidden environment
             with dr.resume_grad(when=ad):
-                Le = finite(β * mis_hit * ds_hit.emitter.eval(si, show))
+                Le = finite(β * mis_hit * choice.eval_hit(ds_hit.emitter, si, show))
 
             # ------------------------- Continue the path? ------------------------
             active_next = (depth + 1 < self.max_depth) & si.is_valid()

@@ -36,80 +36,12 @@ import drjit as dr
 import mitsuba as mi
 import numpy as np
 
-from plugins.integrators._common import first_float
+from plugins.integrators.light_table import LightTable, table_entry, vec3 as _vec3
 from shading import bounds
 
 #: Defaults of ``cluster_tile`` (pixels) and ``cluster_slices``.
 TILE = 16
 SLICES = 16
-
-
-def _vec3(v):
-    return [first_float(v[i]) for i in range(3)]
-
-
-def table_entry(e):
-    """The light table's row of emitter ``e`` (a ``point_light`` or
-    ``spot_light`` of constant intensity: position, RGB intensity, radius,
-    epsilon, and the spot's unit axis and cone cosines), or None for any
-    other light (it is shaded through its own ``sample_direction``)."""
-    if mi.is_spectral or not all(hasattr(e, a) for a in ("position", "radius", "epsilon",
-                                                          "intensity", "profile")):
-        return None
-    tex = e.intensity
-    if not isinstance(tex, mi.Texture) or tex.is_spatially_varying():
-        return None
-    rgb = np.array(tex.eval(dr.zeros(mi.SurfaceInteraction3f, 1)), dtype=np.float64).ravel()
-    row = {"position": _vec3(e.position), "rgb": [float(x) for x in rgb[:3]],
-           "radius": float(e.radius), "epsilon": float(e.epsilon), "spot": False,
-           "axis": [0.0, 0.0, 1.0], "cos_o": -1.0, "cos_i": -1.0}
-    if hasattr(e, "cos_theta_o"):
-        row.update(spot=True, axis=_vec3(e.axis()), cos_o=first_float(e.cos_theta_o),
-                   cos_i=first_float(e.cos_theta_i))
-    elif type(e).profile is not _point_profile():
-        return None                      # a punctual subclass with a profile of its own
-    return row
-
-
-def _point_profile():
-    from plugins.emitters._common import PunctualLight
-    return PunctualLight.profile
-
-
-class LightTable:
-    """Rows of :func:`table_entry` as Dr.Jit arrays, gathered per lane by
-    row index inside the clusters' loop (no call through the emitter: a
-    virtual call over a thousand Python emitters traces each of them every
-    frame)."""
-
-    def __init__(self, rows):
-        cols = {k: np.array([r[k] for r in rows], dtype=np.float64) for k in rows[0]}
-        self.position = mi.Point3f(*cols["position"].T)
-        self.rgb = mi.Color3f(*cols["rgb"].T)
-        self.radius = mi.Float(cols["radius"])
-        self.epsilon = mi.Float(cols["epsilon"])
-        self.spot = mi.Bool(cols["spot"].astype(bool))
-        self.axis = mi.Vector3f(*cols["axis"].T)
-        self.cos_o, self.cos_i = mi.Float(cols["cos_o"]), mi.Float(cols["cos_i"])
-
-    def sample(self, si, row, active):
-        """(direction toward the light, its position, I * profile * falloff)
-        of table row ``row`` (UInt32 per lane) at ``si``: the light's own
-        formula (plugins.emitters._common.punctual_value)."""
-        from plugins.emitters._common import punctual_value, toward
-        from shading.models import lights
-        # in bounds: row < the table's length (the clusters list table rows)
-        g = lambda T, a: dr.gather(T, a, row, active)    # noqa: E731
-        p = g(mi.Point3f, self.position)
-        d, dist = toward(p, si.p)
-        spot = g(mi.Bool, self.spot)
-        profile = dr.select(spot, lights.spot_factor(g(mi.Float, self.cos_o),
-                                                     g(mi.Float, self.cos_i),
-                                                     dr.dot(-d, g(mi.Vector3f, self.axis))),
-                            1.0)
-        value = punctual_value(mi.Spectrum(g(mi.Color3f, self.rgb)), profile, dist,
-                               g(mi.Float, self.radius), g(mi.Float, self.epsilon))
-        return d, p, dr.select(active, value, 0.0)
 
 
 def light_bound(e):
@@ -164,14 +96,7 @@ class Clusters:
         hi = np.tile(np.array([self.slices, self.ty, self.tx], dtype=np.int64), (L, 1))
         if self.bounded:
             lo[finite], hi[finite] = self._cluster_boxes(centres[finite], radii[finite])
-        ss_ = np.arange(self.slices)[:, None]
-        ys_ = np.arange(self.ty)[:, None]
-        xs_ = np.arange(self.tx)[:, None]
-        in_s = (ss_ >= lo[:, 0]) & (ss_ < hi[:, 0])            # (S, L)
-        in_y = (ys_ >= lo[:, 1]) & (ys_ < hi[:, 1])            # (Y, L)
-        in_x = (xs_ >= lo[:, 2]) & (xs_ < hi[:, 2])            # (X, L)
-        mask = in_s[:, None, None, :] & in_y[None, :, None, :] & in_x[None, None, :, :]
-        cl, li = np.nonzero(mask.reshape(n, L))
+        cl, li = self._pairs(lo, hi)
         index = np.array([i for i, _ in lights], dtype=np.uint32)
         counts = np.bincount(cl, minlength=n).astype(np.uint32)
         items = index[li]
@@ -184,6 +109,25 @@ class Clusters:
         self.items = mi.UInt32(items if items.size else np.zeros(1, np.uint32))
 
     # ------------------------------------------------------------ host side
+    def _pairs(self, lo, hi):
+        """(cluster, light) index pairs of every cluster in each light's
+        half-open (slice, row, column) box ``lo``, ``hi`` (L, 3), sorted by
+        cluster then light: enumerated box by box (work in the pairs, not
+        in clusters x lights)."""
+        dims = np.maximum(hi - lo, 0)
+        count = dims.prod(axis=1)
+        li = np.repeat(np.arange(len(count)), count)
+        k = np.arange(len(li)) - np.repeat(np.cumsum(count) - count, count)
+        d = dims[li]
+        plane = d[:, 1] * d[:, 2]
+        s_ = lo[li, 0] + k // np.maximum(plane, 1)
+        r = k % np.maximum(plane, 1)
+        y = lo[li, 1] + r // np.maximum(d[:, 2], 1)
+        x = lo[li, 2] + r % np.maximum(d[:, 2], 1)
+        cl = (s_ * self.ty + y) * self.tx + x
+        order = np.lexsort((li, cl))
+        return cl[order], li[order]
+
     def _slices_of(self, z):
         t = np.log(np.maximum(z, 1e-30) / self.z0) / math.log(self.z1 / self.z0)
         return np.floor(t * self.slices).astype(np.int64)
@@ -323,7 +267,7 @@ def shade_clustered(g, si, clusters, sub, bump, shade_one):
         act = valid & (k < count)
         # in bounds: off + k < off + count, inside this cluster's list
         row = dr.gather(mi.UInt32, clusters.items, off + k, act)
-        d, p, w = table.sample(si, row, act)
+        d, p, w, _ = table.sample(si, row, act)
         L += shade_one(d, p, w, si, act)
         return k + 1, L
 

@@ -29,7 +29,7 @@ TINY_ENV = "SHADING_BENCH_TINY"
 #: (its ``maps["figures"]`` lists them) and ``report_section(maps,
 #: out_dir)``.  A new family's maps join by adding its module here.
 FAILURE_MAPS = ("ibl_maps", "area_maps", "realtime_maps", "sss_maps", "indirect_maps", "fit_maps",
-                "denoise_maps")
+                "denoise_maps", "many_lights")
 
 
 def add_arguments(parser):

@@ -622,9 +622,22 @@ def test_path_ladder_reaches_the_top_rung():
     def run(label, integ, spp, ms_label, ms, sss_method=None):
         ran.append(spp)
         return {"flip": 1.0 / spp}
-    S = SimpleNamespace(max_depth=2, metric="flip", run=run, done=lambda c: False)
+    S = SimpleNamespace(max_depth=2, metric="flip", run=run, done=lambda c: False,
+                        scene=lambda ms, sss=None: SimpleNamespace(emitters=lambda: []))
     rec.search_path(S, None)
     assert ran[-1] == rec.search.MAX_PATH_SPP and ran == [2 ** k for k in range(len(ran))]
+
+
+def test_path_ref_chooses_lights_by_the_tree_where_they_are_many():
+    """From BVH_LIGHTS emitters on, path_ref's ladders and reference choose
+    their light by the light BVH (the many-lights family's finding)."""
+    from types import SimpleNamespace
+    from shading.tools.recommend import search
+    few = SimpleNamespace(emitters=lambda: [0] * (search.BVH_LIGHTS - 1))
+    many = SimpleNamespace(emitters=lambda: [0] * search.BVH_LIGHTS)
+    assert "light_sampler" not in search.path_integrator(2, few)
+    assert search.path_integrator(3, many) == {"type": "path_ref", "max_depth": 3,
+                                               "light_sampler": "bvh"}
 
 
 def test_every_bench_method_maps_onto_its_part_and_unknown_knobs_are_errors():

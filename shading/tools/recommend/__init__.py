@@ -241,7 +241,7 @@ def recommend(scene=None, flip: Optional[float] = None, relmse: Optional[float] 
                       else os.path.join(ROOT, "benchmarks", "results.csv"))
     fronts = part_fronts(parts, rows, metric)
     cache = default_cache_dir() if cache_dir is None else (cache_dir or None)
-    ref_integ = {"type": "path_ref", "max_depth": has["max_depth"]}
+    ref_integ = _search.path_integrator(has["max_depth"], base)
 
     full = 1
     for p in parts:

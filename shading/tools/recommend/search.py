@@ -29,6 +29,21 @@ LADDER_MIN_GAIN = 0.05
 #: Camera spp options of deferred (its primary hits: antialiasing).
 DEFERRED_SPP = (1, 2, 4, 8)
 
+#: Emitters from which path_ref (its ladders and the reference) chooses
+#: the light it samples by the light BVH (light_sampler = bvh): on the
+#: bench's many-lights family its relMSE at equal time is about half the
+#: uniform choice's at 4 lights and 1/800 at 1024.
+BVH_LIGHTS = 4
+
+
+def path_integrator(max_depth: int, scene) -> dict:
+    """path_ref's dict for ``scene``: the light BVH where it has
+    BVH_LIGHTS emitters or more."""
+    d = {"type": "path_ref", "max_depth": max_depth}
+    if len(scene.emitters()) >= BVH_LIGHTS:
+        d["light_sampler"] = "bvh"
+    return d
+
 
 # ---------------------------------------------------------------------------
 # The search
@@ -266,11 +281,11 @@ def search_path(S: Search, ms_opts, sss_methods=(None,)) -> None:
     """path_ref at doubling spp per multiscatter setting; where the scene
     has subsurface materials, one more ladder with ``method = burley``
     (at the reference's multiscatter setting)."""
-    integ = {"type": "path_ref", "max_depth": S.max_depth}
     ladders = [(ms_label, ms, None) for ms_label, ms in (ms_opts or [("as declared", None)])]
     ref_ms = ladders[-1]
     ladders += [(ref_ms[0], ref_ms[1], m) for m in sss_methods if m is not None]
     for ms_label, ms, sss_method in ladders:
+        integ = path_integrator(S.max_depth, S.scene(ms, sss_method))
         _ladder(S, lambda spp: _path_label(spp, ms_label, sss_method), integ, ms_label, ms,
                 sss_method)
 
@@ -284,7 +299,7 @@ def search_denoised(S: Search, ms_opts) -> None:
     ms_label, ms = (ms_opts or [("as declared", None)])[-1]
     S.denoised_note = denoised_skipped(S, ms)
     if S.denoised_note is None:
-        integ = denoised({"type": "path_ref", "max_depth": S.max_depth}, aux=True)
+        integ = denoised(path_integrator(S.max_depth, S.scene(ms)), aux=True)
         _ladder(S, lambda spp: "path_ref + OIDN spp=%d ms=%s" % (spp, ms_label), integ,
                 ms_label, ms, None)
 

@@ -51,8 +51,9 @@ from __future__ import annotations
 import math
 
 import drjit as dr
-import mitsuba as mi
 import numpy as np
+
+from shading import arrays
 
 #: Marks a node that is not a leaf in LightTree.light.
 INNER = 0xFFFFFFFF
@@ -246,34 +247,36 @@ def importance(p, n, centre, r_b, axis, cos_o, sin_o, cos_e, phi, inv_reach, omn
 class LightTree:
     """A :func:`build` tree on the device, nodes packed by :func:`pack`
     (read as three 4-float packets per node: two consecutive children are
-    six packet gathers)."""
+    six packet gathers); ``like``: an array of the backend to use (default
+    shading.arrays.backend())."""
 
-    def __init__(self, bounds: Bounds):
+    def __init__(self, bounds: Bounds, like=None):
+        self.m = m = arrays.backend(like)
         t = build(bounds)
         self.size = len(bounds)
         self.nodes = len(t["phi"])
         self.omni = bool(np.all(t["theta_o"] >= math.pi))
-        self.data = mi.Float(pack(t))
+        self.data = m.Float(pack(t))
         leaf_bit = np.where(t["leaf"], np.uint32(1 << 31), np.uint32(0))
-        self.child = mi.UInt32(t["child"] | leaf_bit)
-        self.trail = mi.UInt32(t["trail"])
+        self.child = m.UInt32(t["child"] | leaf_bit)
+        self.trail = m.UInt32(t["trail"])
         self.host = t
 
     def _importance(self, p, n, node, active):
         # in bounds: node < self.nodes (a child slot of the tree); packets
         # 3 node .. 3 node + 2 of self.data
-        P = mi.Vector4f
+        P, V = self.m.Array4f, self.m.Array3f
         a = dr.gather(P, self.data, 3 * node, active)
         b = dr.gather(P, self.data, 3 * node + 1, active)
         c = a if self.omni else dr.gather(P, self.data, 3 * node + 2, active)
-        return importance(p, n, mi.Point3f(a.x, a.y, a.z), a.w, mi.Vector3f(c.x, c.y, c.z), c.w,
+        return importance(p, n, V(a.x, a.y, a.z), a.w, V(c.x, c.y, c.z), c.w,
                           b.w, b.z, b.x, b.y, self.omni)
 
     def _word(self, node, active):
         """The child word of ``node``: its first child, or for a leaf its
         light with the top bit set."""
         # in bounds: node < self.nodes
-        return dr.gather(mi.UInt32, self.child, node, active)
+        return dr.gather(self.m.UInt32, self.child, node, active)
 
     def _walk(self, p, n, active, choose, state, label):
         """Walk from the root to a leaf: per inner node, the children's
@@ -281,9 +284,10 @@ class LightTree:
         probability of the step taken, state); returns (leaf's light,
         probability of the path, 0 where it ended at a node whose children
         have no importance)."""
-        active = mi.Bool(active)
-        node = dr.zeros(mi.UInt32, dr.width(active))
-        pmf = dr.select(active, mi.Float(1.0), 0.0)
+        m = self.m
+        active = m.Bool(active)
+        node = dr.zeros(m.UInt32, dr.width(active))
+        pmf = dr.select(active, m.Float(1.0), 0.0)
         word = self._word(node, active)
 
         def cond(node, pmf, word, state):
@@ -317,14 +321,14 @@ class LightTree:
                           (u - p0) / dr.maximum(1.0 - p0, 1e-30))
             return ~first, dr.select(first, p0, 1.0 - p0), dr.minimum(u, ONE_MINUS_EPS)
 
-        return self._walk(p, n, active, choose, mi.Float(u), "light tree sample")
+        return self._walk(p, n, active, choose, self.m.Float(u), "light tree sample")
 
     def pmf(self, p, n, light, active=True):
         """The probability that :meth:`sample` at ``p``, ``n`` chooses the
         tree light ``light`` (UInt32 < size)."""
-        active = mi.Bool(active)
+        active = self.m.Bool(active)
         # in bounds: light < self.size (the caller's tree lights)
-        bits = dr.gather(mi.UInt32, self.trail, light, active)
+        bits = dr.gather(self.m.UInt32, self.trail, light, active)
 
         def choose(i0, i1, total, bits):
             second = (bits & 1) == 1

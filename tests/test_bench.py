@@ -133,6 +133,25 @@ def tiny_run(tmp_path_factory):
     return out
 
 
+def test_tiny_bench_writes_the_html_report(tiny_run):
+    """REPORT.html beside REPORT.md: a comparison per scene (its full
+    reference first, then the points of its front, each labelled by
+    method and budget), and the Markdown report after them."""
+    from shading.tools import viewer
+    comps = viewer.read_page_data(str(tiny_run / "REPORT.html"))
+    with open(tiny_run / "results.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert [c["title"] for c in comps] == list(dict.fromkeys(r["scene"] for r in rows))
+    for c in comps:
+        labels = [im["label"] for im in c["images"]]
+        assert labels[0].startswith("reference") and 2 <= len(labels) <= 6, labels
+        for lab in labels[1:]:
+            method, budget = lab.split(" ")
+            assert any(r["scene"] == c["title"] and r["method"] == method for r in rows), lab
+    text = (tiny_run / "REPORT.html").read_text()
+    assert "<h2>References</h2>" in text and "figures/" in text
+
+
 def test_tiny_bench_writes_results_with_the_required_columns(tiny_run):
     with open(tiny_run / "results.csv") as f:
         rows = list(csv.DictReader(f))

@@ -175,6 +175,18 @@ def test_recommended_meets_tolerance_and_is_not_slower(mi, env_result):
     assert res["integrator"]["type"] == "deferred"
 
 
+def test_recommendation_page_compares_the_chosen_with_the_reference(mi, env_result):
+    """recommendation.html (shading.tools.viewer): the reference, then the
+    chosen configuration (marked), then the error-against-time front."""
+    from shading.tools import viewer
+    res, out, cache, rec = env_result
+    (comp,) = viewer.read_page_data(os.path.join(str(out), "recommendation.html"))
+    labels = [im["label"] for im in comp["images"]]
+    assert labels[0].startswith("reference") and labels[1].endswith("[chosen]")
+    assert labels[1].startswith(res["chosen_label"])
+    assert 2 <= len(labels) <= 2 + rec.report.HTML_FRONT
+
+
 def test_json_keys_and_integrator_loads(mi, env_result):
     res, out, cache, rec = env_result
     with open(os.path.join(str(out), "recommendation.json")) as f:

@@ -105,6 +105,32 @@ def test_default_scene_cli_writes_exr_and_png(tmp_path):
     assert "spp" in r.stdout and "samples/s" in r.stdout
 
 
+def test_compare_writes_the_comparator_and_the_errors(builtin_scene, tmp_path, capsys):
+    """--compare REF.exr: relMSE (and FLIP) printed against a closed form
+    (the render against itself x 2: relMSE = mean(x^2 / (4 x^2 + eps))),
+    and the HTML comparator beside the output; a reference of another size
+    or not an image is one line, before rendering."""
+    from shading.tools import viewer
+    from shading.tools.bench import metrics
+    out = tmp_path / "a.exr"
+    assert _main(capsys, builtin_scene, "--spp", "2", "-r", "12x8", "-o", str(out))[0] == 0
+    ref = imageio.read_rgb(str(out))
+    imageio.write_exr(str(tmp_path / "ref.exr"), 2.0 * ref)
+    code, text, _ = _main(capsys, builtin_scene, "--spp", "2", "-r", "12x8", "--seed", "0",
+                          "-o", str(tmp_path / "b.exr"), "--compare", str(tmp_path / "ref.exr"))
+    assert code == 0
+    want = metrics.relmse(ref, 2.0 * ref)
+    assert ("relMSE %.4g" % want) in text
+    (comp,) = viewer.read_page_data(str(tmp_path / "b.html"))
+    assert [im["image"]["w"] for im in comp["images"]] == [12, 12]
+    code, _, err = _main(capsys, builtin_scene, "--spp", "1", "-r", "10x8",
+                         "-o", str(tmp_path / "c.exr"), "--compare", str(tmp_path / "ref.exr"))
+    assert code != 0 and "--compare" in err and "12x8" in err and len(err.strip().splitlines()) == 1
+    (tmp_path / "bad.exr").write_text("not an image")
+    code, _, err = _main(capsys, builtin_scene, "--compare", str(tmp_path / "bad.exr"))
+    assert code != 0 and "cannot read it as an image" in err
+
+
 def test_default_output_name_is_scene_name(builtin_scene, tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)
     code, out, _ = _main(capsys, builtin_scene, "--spp", "1")

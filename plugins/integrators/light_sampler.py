@@ -202,7 +202,7 @@ class LightChoice:
                 self.tree = light_tree.LightTree(light_tree.Bounds(
                     [x["lo"] for x in r], [x["hi"] for x in r], [x["axis"] for x in r],
                     [x["theta_o"] for x in r], [x["theta_e"] for x in r],
-                    [x["phi"] for x in r], [x["reach"] for x in r]))
+                    [x["phi"] for x in r], [x["reach"] for x in r]), like=mi.Float(0))
             else:
                 self.dist = mi.DiscreteDistribution(
                     mi.Float(np.array([x["power"] for x in r], dtype=np.float64)))

@@ -53,6 +53,9 @@ def add_arguments(parser):
                              "(image-based lighting, area lights, shadows, AO, shading "
                              "frequency, subsurface, indirect light) and the fitting chart")
     add_display_arguments(parser, "the images the rows' FLIP judges", tonemap="none")
+    parser.add_argument("--no-html", action="store_true",
+                        help="skip REPORT.html (the images compared; it renders each scene's "
+                             "front again)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--variant", default="llvm_ad_rgb", help="Mitsuba variant (default %(default)s)")
     parser.add_argument("--executor", choices=("local", "ray"), default="local",
@@ -140,6 +143,10 @@ def run(args) -> int:
                                             args.metric)
     rpath = report.write_report(results, figures, out, text, tol, args.metric, stab,
                                 cheapest=cheapest, sections=sections)
+    hpath = None
+    if not args.no_html:
+        from shading.tools.bench import report_html
+        hpath = report_html.write(results, out, rpath, progress=not args.no_progress)
     print("\nRecommendation (%s <= %g):\n%s\n" % (args.metric, tol, text))
     if results["meta"]["missing"]:
         print("not run (missing): " + "; ".join("%s (%s)" % kv for kv in results["meta"]["missing"].items()))
@@ -147,6 +154,7 @@ def run(args) -> int:
         fails = stability.failures(stab)
         print("stability: %d map(s), %d failing cell(s)%s" % (
             len(stab["maps"]), len(fails), "".join("\n  " + f for f in fails[:20])))
-    print("wrote %s, %s, %s (%d figures)" % (paths["csv"], paths["json"], rpath,
-                                             len(figures) + n_maps))
+    print("wrote %s, %s, %s%s (%d figures)" % (paths["csv"], paths["json"], rpath,
+                                               ", " + hpath if hpath else "",
+                                               len(figures) + n_maps))
     return 0

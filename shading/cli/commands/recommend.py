@@ -81,5 +81,7 @@ def run(args) -> int:
             print(rec.format_table(e.result))
         raise UserError(str(e)) from None
     print(rec.format_table(result))
-    print("wrote %s" % os.path.join(args.out, "recommendation.json"))
+    print("wrote %s%s" % (os.path.join(args.out, "recommendation.json"),
+                          " and %s (the images compared: open it in a browser)" % result["html"]
+                          if result.get("html") else ""))
     return 0

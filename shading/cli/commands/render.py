@@ -66,6 +66,10 @@ def add_arguments(parser):
                              "package pyoidn): 'aux' (default) with the first non-delta hit's "
                              "albedo and normal, 'color' with the colour alone; renders with "
                              "a box pixel filter, which the denoiser needs")
+    parser.add_argument("--compare", default=None, metavar="REF.exr",
+                        help="compare the render with this reference image (EXR of the same "
+                             "size): prints its relMSE and FLIP and writes an HTML image "
+                             "comparator (slider, FLIP map, exposure, zoom) beside the output")
     add_display_arguments(parser)
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
@@ -170,6 +174,8 @@ def run(args) -> int:
     check_display(args)
     if args.set and not args.integrator:
         raise UserError("--set needs --integrator NAME (the options are that integrator's)")
+    if args.compare is not None and not os.path.isfile(args.compare):
+        raise UserError("--compare %r: reference image not found" % args.compare)
     if args.out is not None and not args.out.lower().endswith(".exr"):
         raise UserError("--out %r: the output must be an .exr file (the PNG preview is "
                         "written beside it)" % args.out)
@@ -177,6 +183,7 @@ def run(args) -> int:
     variant = _set_variant(args.variant)
     import drjit as dr
     from shading.tools import imageio
+    reference = read_reference(args.compare) if args.compare is not None else None
     if args.denoise:
         from shading.tools import denoise as D
         if not D.available():
@@ -199,6 +206,11 @@ def run(args) -> int:
         integrator = R.aov_integrator(scene, aovs)
     film = scene.sensors()[0].film()
     width, height = (int(v) for v in film.crop_size())
+    if reference is not None and reference.shape[:2] != (height, width):
+        raise UserError("--compare %r: the reference is %dx%d, the render %dx%d (give "
+                        "--resolution %dx%d)" % (args.compare, reference.shape[1],
+                                                reference.shape[0], width, height,
+                                                reference.shape[1], reference.shape[0]))
 
     out = args.out or label + ".exr"
     png = os.path.splitext(out)[0] + ".png"
@@ -258,8 +270,42 @@ def run(args) -> int:
             " (albedo and normal of the first non-delta hit: %.2f s)" % denoised[0]
             if args.denoise == "aux" else ", colour alone"))
     print("wrote %s (channels %s) and %s" % (out, ", ".join(names), png))
+    if reference is not None:
+        compare(reference, args.compare, image[:, :, :3], out, label, result, args)
     if result["interrupted"]:
         print("interrupted: kept the %d of %d spp rendered before Ctrl-C"
               % (result["spp"], args.spp), file=sys.stderr)
         return 130
     return 0
+
+
+def read_reference(path: str) -> np.ndarray:
+    """``--compare``'s reference image, read before rendering (one line
+    where it cannot be)."""
+    from shading.tools import imageio
+    try:
+        return imageio.read_rgb(path)
+    except Exception as e:             # an unreadable or non-image file
+        raise UserError("--compare %r: cannot read it as an image: %s" % (path, e)) from None
+
+
+def compare(ref: np.ndarray, ref_path: str, image: np.ndarray, out: str, label: str,
+            result: dict, args) -> str:
+    """``--compare``: the render's relMSE and FLIP against the reference
+    ``ref`` (read from ``ref_path``), and the HTML comparator
+    (shading.tools.viewer) beside ``out``."""
+    from shading.tools import viewer
+    from shading.tools.bench import metrics
+    display = metrics.Display(args.exposure, args.tonemap)
+    rel = float(metrics.relmse(image, ref))
+    stats = {"relMSE": rel, "spp": result["spp"], "time": "%.2f s" % sum(result["times"])}
+    if metrics.flip_available():
+        stats["FLIP"] = float(metrics.flip(image, ref, display=display))
+    page = os.path.splitext(out)[0] + ".html"
+    comp = viewer.comparison(label, ref, [(label, image, stats)],
+                             reference_label=os.path.basename(ref_path),
+                             exposure=args.exposure, tonemap=args.tonemap)
+    viewer.write_page(page, "%s against %s" % (label, os.path.basename(ref_path)), [comp])
+    print("compared with %s: relMSE %.4g%s; wrote %s" % (
+        ref_path, rel, ", FLIP %.4f" % stats["FLIP"] if "FLIP" in stats else "", page))
+    return page

@@ -305,6 +305,7 @@ def recommend(scene=None, flip: Optional[float] = None, relmse: Optional[float] 
         "scene": render.scene_label(source.spec) if source.kind != "dict" else "scene",
         "metric": metric, "tolerance": float(tol), "time_budget": time_budget,
         "integrator": chosen["integrator"] if ok else None,
+        "chosen_label": chosen["label"] if ok else None,
         "spp": chosen["spp"] if ok else None,
         "time_s": chosen["time_s"] if ok else None,
         "flip": chosen["flip"] if ok else None,
@@ -340,6 +341,10 @@ def recommend(scene=None, flip: Optional[float] = None, relmse: Optional[float] 
         os.makedirs(out, exist_ok=True)
         with open(os.path.join(out, "recommendation.json"), "w") as f:
             json.dump(result, f, indent=1)
+        if ranked:
+            from .report import write_html
+            result["html"] = write_html(os.path.join(out, "recommendation.html"), result,
+                                        ranked, reference, display)
     if not ok:
         if not ranked:
             raise RecommendError("interrupted before any candidate was measured", result)

@@ -63,3 +63,44 @@ def format_table(result: dict, top: int = 8) -> str:
     for c in result["materials"]:
         lines.append("  * " + c["text"])
     return "\n".join(lines)
+
+
+#: Candidates the recommendation's page shows besides the chosen one: its
+#: error-against-time front, at most this many.
+HTML_FRONT = 6
+
+
+def write_html(path: str, result: dict, ranked, reference, display) -> str:
+    """``recommendation.html``: the reference against the chosen
+    configuration and the candidates on the error-against-time front
+    (shading.tools.viewer's comparator), the chosen one first."""
+    import numpy as np
+    from ..bench.metrics import pareto_front
+    from .. import viewer
+    metric = result["metric"]
+    seen = [c for c in ranked if c.get("image") is not None and np.isfinite(c[metric])]
+    front = [seen[i] for _, _, i in pareto_front([(c["time_s"], c[metric], i)
+                                                  for i, c in enumerate(seen)])]
+    if len(front) > HTML_FRONT:
+        keep = np.unique(np.round(np.linspace(0, len(front) - 1, HTML_FRONT)).astype(int))
+        front = [front[i] for i in keep]
+    chosen = [c for c in seen if result.get("integrator") is not None
+              and c["label"] == (result.get("chosen_label") or "")]
+    order = chosen + [c for c in front if c not in chosen]
+
+    def stats(c):
+        return {"FLIP": c["flip"], "relMSE": c["relmse"], "time": "%.4g s" % c["time_s"],
+                "within tolerance": "yes" if c.get("meets") else "no"}
+    comp = viewer.comparison(
+        "%s: %s <= %g" % (result["scene"], metric, result["tolerance"]), reference,
+        [(c["label"] + ("  [chosen]" if c in chosen else ""), c["image"], stats(c))
+         for c in order],
+        note="the chosen configuration and the candidates no other beats in both time and "
+             "%s (%d of %d rendered)" % (metric, len(order), result["rendered"]),
+        reference_label="reference (path_ref %s spp)" % result["reference"].get("spp", "?"),
+        exposure=display.exposure, tonemap=display.tonemap)
+    before = "<p>%s</p><pre>%s</pre>" % (
+        "Chosen: <code>%s</code>" % result.get("chosen_label", "none"),
+        format_table(result).replace("&", "&amp;").replace("<", "&lt;"))
+    return viewer.write_page(path, "Recommendation: %s" % result["scene"], [comp],
+                             before=before)

@@ -121,7 +121,7 @@ def test_comparator_in_headless_chromium(tmp_path):
     # B = the last image ("noisy"): its pixel on the right
     assert np.abs(np.array(v["b_right"]) - expected_display(f16(b2[py, px]))).max() <= 1
     assert v["b_right"] != v["ref_right"] and v["left_unchanged"]
-    assert v["split_right_shows_a"]
+    assert v["split_right_shows_a"] and v["hover_left_shows_b"]
     # exposure +2 EV
     assert np.abs(np.array(v["exposed_right"]) - expected_display(f16(b2[py, px]), 2.0)).max() <= 1
     # the FLIP layer: magma of B's FLIP error at that pixel
@@ -151,3 +151,14 @@ def test_screenshot_shows_the_images(tmp_path):
     assert img.shape[0] >= 800
     # the canvas (dark stage, a bright gradient) is there: many distinct colours
     assert len(np.unique(np.round(img[..., :3] * 255).reshape(-1, 3), axis=0)) > 200
+
+
+@needs_browser
+def test_address_opens_a_view_in_a_state(tmp_path):
+    """#view=K&b=..&split=..&layer=..: that view opens so (its data-state)."""
+    path, _, _ = selftest_page(tmp_path)
+    out, _ = chromium("file://%s#view=0&b=2&split=0.3&layer=flip" % path, tmp_path, "--dump-dom")
+    states = [json.loads(s.replace("&quot;", '"'))
+              for s in re.findall(r'data-state="([^"]*)"', out)]
+    assert states[0] == {"a": 0, "b": 2, "split": 0.3, "layer": "flip", "zoom": 1}
+    assert states[1]["b"] == 1 and states[1]["split"] == 0.5

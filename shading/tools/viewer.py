@@ -502,7 +502,11 @@ async function selftest() {
         String((v.set({b: 0}), v.pixel(W * 0.25, H * 0.5).slice(0, 3)));
       v.set({b: n - 1, split: 1.0});
       r.split_right_shows_a = String(probe()) === String(r.ref_right);
-      v.set({split: 0.5, layer: "flip"});
+      // hover mode: the whole image is B while the mouse is over it
+      v.set({split: 0.5, mode: "hover", hover: true});
+      r.hover_left_shows_b = String(v.pixel(W * 0.25, H * 0.5).slice(0, 3)) ===
+        String((v.set({mode: "slider", split: 0.0}), v.pixel(W * 0.25, H * 0.5).slice(0, 3)));
+      v.set({mode: "slider", hover: false, split: 0.5, layer: "flip"});
       r.flip_right = probe();
       v.set({layer: "images", exposure: 2});
       r.exposed_right = probe();
@@ -531,11 +535,11 @@ async function fromHash() {
   await v.ready;
   const p = {};
   for (const [k, val] of q.entries()) {
-    if (k === "view") continue;
+    if (k === "view" || k === "scroll") continue;
     p[k] = ["mode", "layer", "operator"].includes(k) ? val : Number(val);
   }
   v.set(p);
-  v.el.scrollIntoView();
+  if (q.get("scroll") !== "0") v.el.scrollIntoView();
 }
 if (location.hash === "#selftest") selftest(); else fromHash();
 })();

@@ -75,6 +75,15 @@ def encode_image(img, max_side: int = MAX_SIDE) -> dict:
     return {"w": int(a.shape[1]), "h": int(a.shape[0]), "rgb": _pack(a)}
 
 
+def decode_image(entry: dict) -> np.ndarray:
+    """The linear RGB image (H, W, 3 float32) of a comparison's image entry
+    (an element of :func:`comparison`'s 'images', or of
+    :func:`read_page_data`'s): the inverse of :func:`encode_image`."""
+    im = entry["image"] if "image" in entry else entry
+    a = np.frombuffer(zlib.decompress(base64.b64decode(im["rgb"])), "<f2")
+    return a.reshape(im["h"], im["w"], 3).astype(np.float32)
+
+
 def encode_flip(flip: np.ndarray, max_side: int = MAX_SIDE) -> dict:
     """A FLIP map (H, W) in [0, 1] colour-mapped (matplotlib's magma) as
     8-bit sRGB: {'w', 'h', 'srgb8': base64 of zlib'ed bytes}."""

@@ -53,6 +53,8 @@ def configurations():
     each other method of each part (the rest at the defaults)."""
     out = [("path_ref", {"type": "path_ref", "max_depth": 4}),
            ("path_ref max_depth=2", {"type": "path_ref", "max_depth": 2}),
+           ("path_ref light_sampler=bvh", {"type": "path_ref", "max_depth": 3,
+                                            "light_sampler": "bvh"}),
            ("prb (Mitsuba's)", {"type": "prb", "max_depth": 4})]
     for method in ("raytraced", "ssao", "gtao"):
         out.append(("ambient_occlusion method=%s" % method,

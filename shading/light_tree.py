@@ -39,12 +39,16 @@ node that no light of it can reach gets importance 0: such lights are
 never chosen where they cannot contribute, and the estimator stays
 unbiased (a light is left out only where its light is exactly 0).
 
-The tree is built on the host (numpy) by splitting at the median of the
-lights' centres along the longest axis of their extent (a balanced tree:
-at most 32 levels, so a light's path fits one 32-bit word of left/right
-bits, as pbrt-v4's BVHLightSampler stores it), and walked on the device in
-one symbolic loop, each node read as three 4-float packets (a packet
-gather costs about what two single gathers do).
+The tree is built on the host (numpy), four children a node: each node's
+lights split at the median of their centres along the longest axis of
+their extent, each half again (a balanced tree: at most 16 levels, so a
+light's path fits one 32-bit word of 2-bit child indices, as pbrt-v4's
+BVHLightSampler stores its binary one); it is walked on the device in one
+symbolic loop, each node read as 4-float packets (a packet gather costs
+about what two single gathers do).  Four children a level instead of two
+walk half the levels for the same importances evaluated: on the bench's
+many-lights hall (1024 lights) the choice took 93 ms per 4 M points
+binary, 75 ms 4-wide (2 cores), and path_ref's sample 1.05-1.12x a uniform one against 1.17-1.23x.
 """
 from __future__ import annotations
 
@@ -58,8 +62,12 @@ from shading import arrays
 #: Marks a node that is not a leaf in LightTree.light.
 INNER = 0xFFFFFFFF
 
-#: Deepest tree (a light's path is the bits of one UInt32).
-MAX_DEPTH = 32
+#: Children per inner node (a 4-wide tree walks half the levels of a
+#: binary one, and its four importances per level are independent work).
+ARITY = 4
+
+#: Deepest tree (a light's path is 2 bits a level of one UInt32).
+MAX_DEPTH = 16
 
 #: Floor of the squared distance in the importance (a light at the point).
 D2_MIN = 1e-12
@@ -120,20 +128,32 @@ class Bounds:
 NODE_FLOATS = 12
 
 
+def _split(ids, centre):
+    """``ids`` in two halves at the median of their centres along the
+    longest axis of the centres' extent."""
+    c = centre[ids]
+    ax = int(np.argmax(c.max(axis=0) - c.min(axis=0)))
+    order = ids[np.argsort(c[:, ax], kind="stable")]
+    half = len(order) // 2
+    return order[:half], order[half:]
+
+
 def build(b: Bounds):
-    """The tree of the lights ``b`` as numpy arrays, a node's two children
-    in consecutive slots, the root in slot 0: per node ``lo``, ``hi`` (its
-    box), ``axis``, ``theta_o``, ``theta_e``, ``phi`` (the sum of its
-    lights'), ``reach`` (their largest), ``child`` (its first child, or
-    for a leaf its light), ``leaf``; per light ``trail`` (its path from
-    the root: bit k set where the k-th step takes the second child)."""
+    """The tree of the lights ``b`` as numpy arrays, ARITY children a node
+    (fewer where it has fewer lights) in consecutive slots, the root in
+    slot 0: per node ``lo``, ``hi`` (its box), ``axis``, ``theta_o``,
+    ``theta_e``, ``phi`` (the sum of its lights'), ``reach`` (their
+    largest), ``child`` (its first child, or for a leaf its light),
+    ``count`` (its children), ``leaf``; per light ``trail`` (its path from
+    the root: the k-th step's child index in bits 2k, 2k + 1)."""
     L = len(b)
     if L == 0:
         raise ValueError("light_tree.build: no lights")
     M = 2 * L - 1
     out = {"lo": np.zeros((M, 3)), "hi": np.zeros((M, 3)), "axis": np.zeros((M, 3)),
            "theta_o": np.zeros(M), "theta_e": np.zeros(M), "phi": np.zeros(M),
-           "reach": np.zeros(M), "child": np.zeros(M, np.uint32), "leaf": np.zeros(M, bool)}
+           "reach": np.zeros(M), "child": np.zeros(M, np.uint32),
+           "count": np.zeros(M, np.uint32), "leaf": np.zeros(M, bool)}
     trail = np.zeros(L, dtype=np.uint64)
     centre = 0.5 * (b.lo + b.hi)
     free = [1]                                         # next unused slot
@@ -150,30 +170,29 @@ def build(b: Bounds):
                 out[f][k] = getattr(b, f)[i]
             out["child"][k], out["leaf"][k] = i, True
             return
-        c = centre[ids]
-        ax = int(np.argmax(c.max(axis=0) - c.min(axis=0)))
-        order = ids[np.argsort(c[:, ax], kind="stable")]
-        half = len(order) // 2
-        first = free[0]
-        free[0] += 2
-        make(order[:half], first, depth + 1, bits)
-        make(order[half:], first + 1, depth + 1, bits | (1 << depth))
-        j1, j2 = first, first + 1
-        p1, p2 = out["phi"][j1], out["phi"][j2]
-        if p1 <= 0:
-            axis, theta_o = out["axis"][j2], out["theta_o"][j2]
-        elif p2 <= 0:
-            axis, theta_o = out["axis"][j1], out["theta_o"][j1]
+        if len(ids) <= ARITY:
+            groups = [ids[g:g + 1] for g in range(len(ids))]
         else:
-            axis, theta_o = cone_union(out["axis"][j1], out["theta_o"][j1],
-                                       out["axis"][j2], out["theta_o"][j2])
+            groups = [q for h in _split(ids, centre) for q in _split(h, centre)]
+        first = free[0]
+        free[0] += len(groups)
+        for g, q in enumerate(groups):
+            make(q, first + g, depth + 1, bits | (g << (2 * depth)))
+        kids = range(first, first + len(groups))
+        lit = [j for j in kids if out["phi"][j] > 0] or list(kids)
+        axis, theta_o = out["axis"][lit[0]], out["theta_o"][lit[0]]
+        for j in lit[1:]:
+            axis, theta_o = cone_union(axis, theta_o, out["axis"][j], out["theta_o"][j])
         out["axis"][k], out["theta_o"][k] = axis, theta_o
-        out["theta_e"][k] = max(out["theta_e"][j1], out["theta_e"][j2])
-        out["phi"][k] = p1 + p2
-        out["reach"][k] = max(out["reach"][j1], out["reach"][j2])
-        out["child"][k] = first
+        out["theta_e"][k] = max(out["theta_e"][j] for j in kids)
+        out["phi"][k] = sum(out["phi"][j] for j in kids)
+        out["reach"][k] = max(out["reach"][j] for j in kids)
+        out["child"][k], out["count"][k] = first, len(groups)
 
     make(np.arange(L), 0, 0, 0)
+    n = free[0]
+    for key in out:
+        out[key] = out[key][:n]
     out["trail"] = trail.astype(np.uint32)
     return out
 
@@ -203,7 +222,8 @@ def _cos_minus(cos_a, sin_a, cos_b, sin_b):
     return c, s
 
 
-def importance(p, n, centre, r_b, axis, cos_o, sin_o, cos_e, phi, inv_reach, omni=False):
+def importance(p, n, centre, r_b, axis, cos_o, sin_o, cos_e, phi, inv_reach, omni=False,
+               has_n=None):
     """The importance (Conty Estevez & Kulla 2018, Eq. 3, with the window
     of the module docstring) of nodes of bounding sphere (centre, r_b),
     cone (axis, cos_o = cos theta_o, sin_o = sin theta_o, cos_e = cos
@@ -212,7 +232,8 @@ def importance(p, n, centre, r_b, axis, cos_o, sin_o, cos_e, phi, inv_reach, omn
     can reach the point.  The distance to the node is bounded below by
     the sphere's (r_b) and the window read at the distance to the sphere.
     ``omni``: every cone is the whole sphere (theta_o = pi), so the
-    orientation factor is 1 and is not computed."""
+    orientation factor is 1 and is not computed.  ``has_n``: the mask of
+    non-zero normals, if the caller has it (a walk computes it once)."""
     v = p - centre
     dist2 = dr.squared_norm(v)
     inv_dist = dr.rsqrt(dr.maximum(dist2, 1e-30))
@@ -223,14 +244,16 @@ def importance(p, n, centre, r_b, axis, cos_o, sin_o, cos_e, phi, inv_reach, omn
     # sin b): the bound, without a square root, is 0 only for a point
     # light exactly in the tangent plane
     cos_i = dr.abs(dr.dot(n, v)) * inv_dist
-    cos_ip = dr.select(dr.squared_norm(n) > 0, dr.minimum(cos_i + sin_u, 1.0), 1.0)
+    if has_n is None:
+        has_n = dr.squared_norm(n) > 0
+    cos_ip = dr.select(has_n, dr.minimum(cos_i + sin_u, 1.0), 1.0)
     # the window at the distance to the bounding sphere
     gap = dr.maximum(dist - r_b, 0.0)
     x2 = dr.square(gap * inv_reach)
     window = dr.square(dr.maximum(1.0 - dr.square(x2), 0.0))
     d2 = dr.maximum(dr.maximum(dist2, dr.square(r_b)), D2_MIN)
     value = phi * cos_ip * window * dr.rcp(d2)
-    ok = (x2 < 1.0) & dr.isfinite(value)
+    ok = x2 < 1.0                              # false for a NaN or infinite point too
     if not omni:
         # theta' = max(0, theta - theta_o - theta_u): 0 within the cone
         cos_u = dr.safe_sqrt(1.0 - dr.square(sin_u))
@@ -244,96 +267,122 @@ def importance(p, n, centre, r_b, axis, cos_o, sin_o, cos_e, phi, inv_reach, omn
     return dr.select(ok, value, 0.0)
 
 
+#: The child word of a node: bit 31 marks a leaf (bits 0-30: its light),
+#: else bits 29-30 hold its child count - 1 and bits 0-28 its first child.
+LEAF_BIT, COUNT_SHIFT, FIRST_MASK = 31, 29, (1 << 29) - 1
+
+
 class LightTree:
     """A :func:`build` tree on the device, nodes packed by :func:`pack`
-    (read as three 4-float packets per node: two consecutive children are
-    six packet gathers); ``like``: an array of the backend to use (default
-    shading.arrays.backend())."""
+    (read as three 4-float packets per node, two where every light is
+    omnidirectional: the children of a node are consecutive); ``like``: an
+    array of the backend to use (default shading.arrays.backend())."""
 
     def __init__(self, bounds: Bounds, like=None):
         self.m = m = arrays.backend(like)
         t = build(bounds)
         self.size = len(bounds)
         self.nodes = len(t["phi"])
+        if self.nodes > FIRST_MASK:
+            raise ValueError("light_tree: %d nodes, at most %d" % (self.nodes, FIRST_MASK))
         self.omni = bool(np.all(t["theta_o"] >= math.pi))
         self.data = m.Float(pack(t))
-        leaf_bit = np.where(t["leaf"], np.uint32(1 << 31), np.uint32(0))
-        self.child = m.UInt32(t["child"] | leaf_bit)
+        word = np.where(t["leaf"], t["child"] | np.uint32(1 << LEAF_BIT),
+                        t["child"] | ((np.maximum(t["count"], 1) - 1).astype(np.uint32)
+                                      << np.uint32(COUNT_SHIFT)))
+        self.child = m.UInt32(word.astype(np.uint32))
         self.trail = m.UInt32(t["trail"])
         self.host = t
 
-    def _importance(self, p, n, node, active):
+    def _importance(self, p, n, node, active, has_n=None):
         # in bounds: node < self.nodes (a child slot of the tree); packets
         # 3 node .. 3 node + 2 of self.data
         P, V = self.m.Array4f, self.m.Array3f
         a = dr.gather(P, self.data, 3 * node, active)
         b = dr.gather(P, self.data, 3 * node + 1, active)
         c = a if self.omni else dr.gather(P, self.data, 3 * node + 2, active)
-        return importance(p, n, V(a.x, a.y, a.z), a.w, V(c.x, c.y, c.z), c.w,
-                          b.w, b.z, b.x, b.y, self.omni)
+        return dr.select(active, importance(p, n, V(a.x, a.y, a.z), a.w, V(c.x, c.y, c.z),
+                                            c.w, b.w, b.z, b.x, b.y, self.omni, has_n), 0.0)
 
     def _word(self, node, active):
-        """The child word of ``node``: its first child, or for a leaf its
-        light with the top bit set."""
+        """The child word of ``node`` (LEAF_BIT, COUNT_SHIFT, FIRST_MASK)."""
         # in bounds: node < self.nodes
         return dr.gather(self.m.UInt32, self.child, node, active)
 
     def _walk(self, p, n, active, choose, state, label):
-        """Walk from the root to a leaf: per inner node, the children's
-        importances i0, i1 and choose(i0, i1, state) -> (take the second?,
-        probability of the step taken, state); returns (leaf's light,
-        probability of the path, 0 where it ended at a node whose children
-        have no importance)."""
+        """Walk from the root to a leaf: per inner node, its children's
+        importances (a list of ARITY, 0 past its count) and choose(imp,
+        total, state) -> (the child taken, its importance, state); returns
+        (leaf's light, probability of the path, 0 where it ended at a node
+        whose children have no importance)."""
         m = self.m
         active = m.Bool(active)
         node = dr.zeros(m.UInt32, dr.width(active))
         pmf = dr.select(active, m.Float(1.0), 0.0)
         word = self._word(node, active)
+        has_n = dr.squared_norm(n) > 0
 
         def cond(node, pmf, word, state):
-            return active & ((word >> 31) == 0) & (pmf > 0)
+            return active & ((word >> LEAF_BIT) == 0) & (pmf > 0)
 
         def body(node, pmf, word, state):
-            act = active & ((word >> 31) == 0) & (pmf > 0)
-            i0 = self._importance(p, n, word, act)
-            i1 = self._importance(p, n, word + 1, act)
-            total = i0 + i1
-            second, step, state = choose(i0, i1, total, state)
-            pmf = dr.select(total > 0, pmf * step, 0.0)
-            node = dr.select(second, word + 1, word)
+            act = active & ((word >> LEAF_BIT) == 0) & (pmf > 0)
+            first = word & FIRST_MASK
+            count = ((word >> COUNT_SHIFT) & 3) + 1
+            imp = [self._importance(p, n, first + j, act & (j < count), has_n)
+                   for j in range(ARITY)]
+            total = imp[0] + imp[1] + imp[2] + imp[3]
+            k, mine, state = choose(imp, total, state)
+            # a NaN point or u compares false everywhere and picks the last
+            # slot: kept within the node's children (its importance, 0,
+            # then ends the walk)
+            k = dr.minimum(k, count - 1)
+            pmf = dr.select(total > 0, pmf * mine / dr.select(total > 0, total, 1.0), 0.0)
+            node = first + k
             word = self._word(node, act)
             return node, pmf, word, state
 
         node, pmf, word, state = dr.while_loop((node, pmf, word, state), cond, body,
                                                label=label)
-        ok = active & ((word >> 31) == 1) & (pmf > 0)
-        return dr.select(ok, word & 0x7FFFFFFF, 0), dr.select(ok, pmf, 0.0)
+        ok = active & ((word >> LEAF_BIT) == 1) & (pmf > 0)
+        return (dr.select(ok, word & ((1 << LEAF_BIT) - 1), 0), dr.select(ok, pmf, 0.0))
 
     def sample(self, p, n, u, active=True):
         """(tree light, probability) chosen at points ``p`` of unit normal
         ``n`` with the uniform ``u``; probability 0 where no light has any
         importance there (the light then is meaningless)."""
+        m = self.m
 
-        def choose(i0, i1, total, u):
-            p0 = i0 / dr.select(total > 0, total, 1.0)
-            first = u < p0
-            u = dr.select(first, u / dr.maximum(p0, 1e-30),
-                          (u - p0) / dr.maximum(1.0 - p0, 1e-30))
-            return ~first, dr.select(first, p0, 1.0 - p0), dr.minimum(u, ONE_MINUS_EPS)
+        def choose(imp, total, u):
+            # the child whose interval of the cumulative importances holds
+            # u * total (a child of importance 0 has an empty interval)
+            t = u * total
+            s1 = imp[0]
+            s2 = s1 + imp[1]
+            s3 = s2 + imp[2]
+            k = dr.select(t < s1, m.UInt32(0), dr.select(t < s2, m.UInt32(1),
+                                                          dr.select(t < s3, m.UInt32(2),
+                                                                    m.UInt32(3))))
+            lo = dr.select(k == 0, 0.0, dr.select(k == 1, s1, dr.select(k == 2, s2, s3)))
+            mine = dr.select(k == 0, imp[0], dr.select(k == 1, imp[1],
+                                                       dr.select(k == 2, imp[2], imp[3])))
+            u = dr.minimum((t - lo) / dr.maximum(mine, 1e-30), ONE_MINUS_EPS)
+            return k, mine, dr.maximum(u, 0.0)
 
-        return self._walk(p, n, active, choose, self.m.Float(u), "light tree sample")
+        return self._walk(p, n, active, choose, m.Float(u), "light tree sample")
 
     def pmf(self, p, n, light, active=True):
         """The probability that :meth:`sample` at ``p``, ``n`` chooses the
         tree light ``light`` (UInt32 < size)."""
-        active = self.m.Bool(active)
+        m = self.m
+        active = m.Bool(active)
         # in bounds: light < self.size (the caller's tree lights)
-        bits = dr.gather(self.m.UInt32, self.trail, light, active)
+        bits = dr.gather(m.UInt32, self.trail, light, active)
 
-        def choose(i0, i1, total, bits):
-            second = (bits & 1) == 1
-            step = dr.select(second, i1, i0) / dr.select(total > 0, total, 1.0)
-            return second, step, bits >> 1
+        def choose(imp, total, bits):
+            k = bits & 3
+            mine = dr.select(k == 0, imp[0], dr.select(k == 1, imp[1],
+                                                       dr.select(k == 2, imp[2], imp[3])))
+            return k, mine, bits >> 2
 
         return self._walk(p, n, active, choose, bits, "light tree pmf")[1]
-

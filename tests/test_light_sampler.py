@@ -170,6 +170,43 @@ def test_tree_chooses_exactly_the_lights_in_reach():
     assert checked > 500
 
 
+def test_tree_structure_bounds_its_lights():
+    """Every light is one leaf, reached by its trail of 2-bit child
+    indices; a node's box holds its children's, its power is their sum,
+    its reach their largest, its cone holds theirs; depth ceil(log4 L)."""
+    rng = np.random.default_rng(4)
+    L = 1000
+    lo = rng.uniform(-10, 10, (L, 3))
+    hi = lo + rng.uniform(0, 0.5, (L, 3)) * (rng.random((L, 1)) < 0.3)
+    axis = rng.normal(size=(L, 3))
+    axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+    b = LT.Bounds(lo, hi, axis, rng.uniform(0, math.pi, L) * (rng.random(L) < 0.5),
+                  rng.uniform(0, 0.5 * math.pi, L), rng.uniform(0.1, 2, L),
+                  np.where(rng.random(L) < 0.2, np.inf, rng.uniform(1, 3, L)))
+    t = LT.build(b)
+    assert sorted(t["child"][t["leaf"]]) == list(range(L))
+    depths = []
+    for i in range(L):
+        node, bits, d = 0, int(t["trail"][i]), 0
+        while not t["leaf"][node]:
+            node = int(t["child"][node]) + (bits & 3)
+            bits >>= 2
+            d += 1
+        assert t["child"][node] == i
+        depths.append(d)
+    assert max(depths) <= math.ceil(math.log(L, 4)) + 1
+    for k in np.nonzero(~t["leaf"])[0]:
+        kids = range(int(t["child"][k]), int(t["child"][k]) + int(t["count"][k]))
+        assert 2 <= len(kids) <= LT.ARITY
+        for j in kids:
+            assert np.all(t["lo"][k] <= t["lo"][j] + 1e-12) and np.all(t["hi"][j] <= t["hi"][k] + 1e-12)
+            ang = math.acos(np.clip(np.dot(t["axis"][k], t["axis"][j]), -1, 1))
+            assert ang + t["theta_o"][j] <= t["theta_o"][k] + 1e-6 or t["theta_o"][k] >= math.pi
+        assert t["phi"][k] == pytest.approx(sum(t["phi"][j] for j in kids))
+        assert t["reach"][k] == max(t["reach"][j] for j in kids)
+        assert t["theta_e"][k] == max(t["theta_e"][j] for j in kids)
+
+
 def test_cone_union_holds_both_cones():
     rng = np.random.default_rng(9)
     for _ in range(300):

@@ -21,6 +21,14 @@ def first_float(value) -> float:
     return float(np.asarray(value, dtype=np.float64).ravel()[0])
 
 
+def is_punctual(e) -> bool:
+    """Emitter ``e`` is a delta light (a position or a direction): no ray
+    can find it."""
+    import mitsuba as mi
+    delta = int(mi.EmitterFlags.DeltaPosition) | int(mi.EmitterFlags.DeltaDirection)
+    return bool(int(e.flags()) & delta)
+
+
 def scene_has_emissive_bsdf(scene) -> bool:
     """Whether any shape's BSDF reports the 'emissive' attribute (pbr does
     when its emissive was given or is non-zero), inside any wrapper.  Checked in Python once per render, so an integrator adds

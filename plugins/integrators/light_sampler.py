@@ -29,6 +29,7 @@ import mitsuba as mi
 import numpy as np
 
 from plugins.emitters._common import zero_wavelengths
+from plugins.integrators._common import is_punctual
 from plugins.integrators.light_table import LightTable, table_entry
 from shading import light_tree
 
@@ -146,11 +147,6 @@ DIRECT_CALLS = 8
 NO_ROW = 0xFFFFFFFF
 
 
-def _is_delta(e):
-    return bool(e.flags() & (int(mi.EmitterFlags.DeltaPosition)
-                             | int(mi.EmitterFlags.DeltaDirection)))
-
-
 class LightChoice:
     """The light choice of ``kind`` (KINDS) in ``scene``: built on the host
     from the emitters (:func:`light_bounds`), used on the device by
@@ -217,7 +213,7 @@ class LightChoice:
         self.row_of = mi.UInt32(row_of)
         self.called = [(i, e) for i, e in enumerate(emitters) if row_of[i] == NO_ROW]
         #: the emitters a ray can find
-        self.hittable = [(i, e) for i, e in enumerate(emitters) if not _is_delta(e)]
+        self.hittable = [(i, e) for i, e in enumerate(emitters) if not is_punctual(e)]
 
     # ------------------------------------------------------------ device side
     def _choose(self, p, n, u, active):

@@ -10,12 +10,7 @@ import mitsuba as mi
 
 from shading.estimators import finite
 
-#: Emitter flags of a punctual (delta) light.
-FLAG_DELTA = int(mi.EmitterFlags.DeltaPosition) | int(mi.EmitterFlags.DeltaDirection)
-
-
-def is_punctual(e) -> bool:
-    return bool(int(e.flags()) & FLAG_DELTA)
+from plugins.integrators._common import is_punctual  # noqa: F401 (deferred's modules read it here)
 
 
 def shade(g, si, lights, sub):

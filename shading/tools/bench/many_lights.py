@@ -16,9 +16,10 @@ Per light count (1 ... 1024 in mode full):
   time* is read
   on each sampler's error-against-time curve (log-log interpolation) at
   the time of the uniform sampler's budget spp (:data:`EQUAL_SPP`);
-- the cost of one more sample, (t(last spp) - t(1 spp)) / (last - 1),
-  per sampler: the frame's fixed cost (tracing a thousand Python emitters'
-  calls) left out.
+- the cost of one more sample, (t(PER_SAMPLE_SPP) - t(1 spp)) /
+  (PER_SAMPLE_SPP - 1), the median over the repeats of differences of two
+  renders made one after the other, the samplers interleaved: the frame's
+  fixed cost (tracing a thousand Python emitters' calls) left out.
 
 The reference is ``path_ref`` with the bvh sampler at REF_SPP (the
 sampler is tested unbiased against Mitsuba's ``path`` in
@@ -48,6 +49,11 @@ REPEATS = {"full": 5, "quick": 3, "tiny": 1}
 MAX_UNCULLED = 256
 #: The uniform sampler's spp whose time sets the equal-time budget.
 EQUAL_SPP = {"full": 16, "quick": 4, "tiny": 4}
+#: The spp of the cost of one more sample, (t(this) - t(1)) / (this - 1),
+#: each difference of two renders made one after the other, the samplers
+#: interleaved (a thousand Python emitters' calls traced every frame make
+#: a uniform frame's fixed cost jitter by more than 64 samples cost).
+PER_SAMPLE_SPP = {"full": 256, "quick": 64, "tiny": 4}
 
 SAMPLERS = ("uniform", "power", "bvh")
 
@@ -66,6 +72,28 @@ def _timed(fn, repeats):
         out.append(time.perf_counter() - t0)
         imgs.append(np.array(img))
     return statistics.median(out), imgs
+
+
+def _per_sample(scene, spp, repeats):
+    """sampler -> seconds of one more sample at ``spp`` (module docstring)."""
+    import drjit as dr
+    import mitsuba as mi
+    integs = {s: mi.load_dict({"type": "path_ref", "max_depth": 2, "light_sampler": s})
+              for s in SAMPLERS}
+
+    def t(integ, n, seed):
+        t0 = time.perf_counter()
+        dr.eval(mi.render(scene, integrator=integ, spp=n, seed=seed))
+        dr.sync_thread()
+        return time.perf_counter() - t0
+    for integ in integs.values():
+        t(integ, 1, 0), t(integ, spp, 0)
+    diffs = {s: [] for s in SAMPLERS}
+    for k in range(max(repeats, 1)):
+        for s, integ in integs.items():
+            a = t(integ, 1, 500 + k)
+            diffs[s].append((t(integ, spp, 500 + k) - a) / max(spp - 1, 1))
+    return {s: statistics.median(v) for s, v in diffs.items()}
 
 
 def at_time(curve, t):
@@ -97,7 +125,8 @@ def run_many_lights(mode: str = "quick", progress: bool = True) -> dict:
     from . import metrics
     w, h = RES[mode]
     out = {"mode": mode, "res": [w, h], "lights": list(LIGHTS[mode]), "spp": list(SPP[mode]),
-           "ref_spp": REF_SPP[mode], "equal_spp": EQUAL_SPP[mode], "counts": {}, "seconds": 0.0}
+           "ref_spp": REF_SPP[mode], "equal_spp": EQUAL_SPP[mode],
+           "per_sample_spp": PER_SAMPLE_SPP[mode], "counts": {}, "seconds": 0.0}
     t0 = time.perf_counter()
     reps = REPEATS[mode]
     for n in LIGHTS[mode]:
@@ -126,9 +155,9 @@ def run_many_lights(mode: str = "quick", progress: bool = True) -> dict:
                                                      seed=100 + 1000 * k + spp), reps)
                 curve[spp] = {"time_s": t, "relmse": float(np.mean(
                     [metrics.relmse(img, ref) for img in imgs]))}
-            first, last = SPP[mode][0], SPP[mode][-1]
-            per = (curve[last]["time_s"] - curve[first]["time_s"]) / max(last - first, 1)
-            cell["path_ref"][s] = {"spp": curve, "per_sample_s": per}
+            cell["path_ref"][s] = {"spp": curve}
+        for s, per in _per_sample(scene, PER_SAMPLE_SPP[mode], reps).items():
+            cell["path_ref"][s]["per_sample_s"] = per
         budget = cell["path_ref"]["uniform"]["spp"][EQUAL_SPP[mode]]["time_s"]
         cell["budget_s"] = budget
         for s in SAMPLERS:
@@ -206,10 +235,11 @@ def report_section(maps: dict, out_dir: str) -> str:
          "over the timing repeats, each of its own seed). relMSE against "
          "path_ref (bvh) at %d spp; path_ref's error at equal time is read on its "
          "error-against-time curve at the time of the uniform sampler's %d spp; one more "
-         "sample's cost is (t(%d spp) - t(%d spp)) / %d, the frame's fixed cost left out.\n"
+         "sample's cost is (t(%d spp) - t(1 spp)) / %d, the median of differences of "
+         "renders made one after the other (the samplers interleaved), the frame's fixed "
+         "cost left out.\n"
          % (maps["mode"], w, h, ", ".join(str(s) for s in maps["spp"]), maps["ref_spp"],
-            maps["equal_spp"], maps["spp"][-1], maps["spp"][0],
-            maps["spp"][-1] - maps["spp"][0]),
+            maps["equal_spp"], maps["per_sample_spp"], maps["per_sample_spp"] - 1),
          figure_link(maps.get("figures", {}), "many lights", out_dir)]
     base = c[counts[0]]["deferred"]["time_s"]
     rows = []

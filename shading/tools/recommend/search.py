@@ -31,8 +31,8 @@ DEFERRED_SPP = (1, 2, 4, 8)
 
 #: Emitters from which path_ref (its ladders and the reference) chooses
 #: the light it samples by the light BVH (light_sampler = bvh): on the
-#: bench's many-lights family its relMSE at equal time is about half the
-#: uniform choice's at 4 lights and 1/800 at 1024.
+#: bench's many-lights family its relMSE at equal time is 0.5-0.6x the
+#: uniform choice's at 4 lights and 1/2000 at 1024.
 BVH_LIGHTS = 4
 
 

@@ -22,6 +22,18 @@ import numpy as np
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 FIGURES = os.path.join(ROOT, "benchmarks", "figures")
 
+#: Resolution of the notebooks' figures: they are committed with their
+#: outputs, so a modest one.
+FIGURE_DPI = 72
+
+
+def _figures_modest():
+    import matplotlib
+    matplotlib.rcParams["figure.dpi"] = FIGURE_DPI
+
+
+_figures_modest()
+
 
 def size(name: str, default: int) -> int:
     """An integer size from ``SHADING_NB_<NAME>`` (the tests set tiny ones)."""

@@ -15,7 +15,6 @@ reads what the canvas showed:
 from __future__ import annotations
 
 import json
-import os
 import re
 import shutil
 import subprocess

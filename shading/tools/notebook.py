@@ -182,7 +182,7 @@ def deferred_widgets(scene, ref, spp: int = 1, curve=None):
     ipywidgets."""
     try:
         import ipywidgets as W
-        from IPython.display import clear_output, display
+        from IPython.display import clear_output
     except ImportError:
         return None
     defaults = deferred_defaults()

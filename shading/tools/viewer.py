@@ -38,7 +38,7 @@ import json
 import os
 import re
 import zlib
-from typing import Dict, List, Optional, Sequence
+from typing import List, Sequence
 
 import numpy as np
 

@@ -52,6 +52,17 @@ def section(name: str, figures: dict, out_dir: str) -> List[str]:
     return ["### %s\n" % name, figure_link(figures, name, out_dir)]
 
 
+def single_figure(maps: dict, fig_dir: str, name: str, filename: str, chart,
+                  ready: bool) -> Dict[str, str]:
+    """``all_figures`` of a failure-map module with one chart: ``chart(maps,
+    path)`` written as ``filename`` in ``fig_dir`` under ``name`` where
+    ``ready`` (the maps hold what it draws); stored in maps['figures']."""
+    os.makedirs(fig_dir, exist_ok=True)
+    out = {name: chart(maps, os.path.join(fig_dir, filename))} if ready else {}
+    maps["figures"] = out
+    return out
+
+
 def markdown_table(corner: str, columns: Sequence[str], rows) -> List[str]:
     """The Markdown lines of a map's table: a header (``corner``, then
     ``columns``), the separator, one line per ``(label, cells)`` of ``rows``."""

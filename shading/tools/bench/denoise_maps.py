@@ -30,13 +30,12 @@ line where pyoidn is not installed.
 from __future__ import annotations
 
 import math
-import os
 import time
 from typing import Dict
 
 import numpy as np
 
-from .charts import DPI, figure_link, grid_axes, markdown_table
+from .charts import DPI, figure_link, grid_axes, markdown_table, single_figure
 
 #: The cases, in the maps' row order (bottom to top).
 CASES = ("fine texture", "thin geometry", "caustics", "glossy reflections")
@@ -216,12 +215,7 @@ def chart(maps: dict, path: str) -> str:
 
 def all_figures(maps: dict, fig_dir: str) -> Dict[str, str]:
     """denoise_worth.png in ``fig_dir``; stored in maps['figures']."""
-    os.makedirs(fig_dir, exist_ok=True)
-    out = {}
-    if maps.get("cases"):
-        out["denoising"] = chart(maps, os.path.join(fig_dir, "denoise_worth.png"))
-    maps["figures"] = out
-    return out
+    return single_figure(maps, fig_dir, "denoising", "denoise_worth.png", chart, bool(maps.get("cases")))
 
 
 # ------------------------------------------------------------ report

@@ -24,13 +24,12 @@ the failure maps: :func:`run_fit_maps`, :func:`all_figures`,
 """
 from __future__ import annotations
 
-import os
 import time
 from typing import Dict
 
 import numpy as np
 
-from .charts import DPI, figure_link, markdown_table
+from .charts import DPI, figure_link, markdown_table, single_figure
 
 #: The integrators fitted through, by label: deferred with SH irradiance
 #: and the split sum at a 32^2 prefiltered map (the fitted environment is
@@ -172,12 +171,7 @@ def chart(maps: dict, path: str) -> str:
 
 def all_figures(maps: dict, fig_dir: str) -> Dict[str, str]:
     """fitting_speed_accuracy.png in ``fig_dir``; stored in maps['figures']."""
-    os.makedirs(fig_dir, exist_ok=True)
-    out = {}
-    if maps.get("materials") and maps.get("environment"):
-        out["fitting"] = chart(maps, os.path.join(fig_dir, "fitting_speed_accuracy.png"))
-    maps["figures"] = out
-    return out
+    return single_figure(maps, fig_dir, "fitting", "fitting_speed_accuracy.png", chart, bool(maps.get("materials") and maps.get("environment")))
 
 
 # ------------------------------------------------------------ report

@@ -30,14 +30,13 @@ mode.
 from __future__ import annotations
 
 import math
-import os
 import statistics
 import time
 from typing import Dict
 
 import numpy as np
 
-from .charts import DPI, figure_link, markdown_table
+from .charts import DPI, figure_link, markdown_table, single_figure
 
 #: Per mode: image size, light counts, spp ladder, reference spp, repeats.
 RES = {"full": (128, 96), "quick": (96, 72), "tiny": (32, 24)}
@@ -209,12 +208,7 @@ def chart(maps: dict, path: str) -> str:
 
 def all_figures(maps: dict, fig_dir: str) -> Dict[str, str]:
     """many_lights.png in ``fig_dir``; stored in maps['figures']."""
-    os.makedirs(fig_dir, exist_ok=True)
-    out = {}
-    if maps.get("counts"):
-        out["many lights"] = chart(maps, os.path.join(fig_dir, "many_lights.png"))
-    maps["figures"] = out
-    return out
+    return single_figure(maps, fig_dir, "many lights", "many_lights.png", chart, bool(maps.get("counts")))
 
 
 # ------------------------------------------------------------ report

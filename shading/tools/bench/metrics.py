@@ -142,3 +142,15 @@ def pareto_front(points):
             front.append(p)
             best = p[1]
     return front
+
+
+def front_sample(items, time_key: str, error_key: str, points: int) -> list:
+    """The ``items`` (dicts) on the front of ``error_key`` against
+    ``time_key`` (:func:`pareto_front`), at most ``points`` of them evenly
+    along it, fastest first: the points an image page shows."""
+    front = [items[i] for _, _, i in pareto_front([(c[time_key], c[error_key], i)
+                                                   for i, c in enumerate(items)])]
+    if len(front) > points:
+        keep = np.unique(np.round(np.linspace(0, len(front) - 1, points)).astype(int))
+        front = [front[i] for i in keep]
+    return front

@@ -23,13 +23,8 @@ POINTS = 5
 def front_rows(rows: List[dict], metric: str, points: int = POINTS) -> List[dict]:
     """The rows on the error-against-time front (``metric``), at most
     ``points`` of them evenly along it, fastest first."""
-    from .metrics import pareto_front
-    front = [rows[i] for _, _, i in pareto_front([(r["time_s"], r[metric], i)
-                                                  for i, r in enumerate(rows)])]
-    if len(front) > points:
-        keep = np.unique(np.round(np.linspace(0, len(front) - 1, points)).astype(int))
-        front = [front[i] for i in keep]
-    return front
+    from .metrics import front_sample
+    return front_sample(rows, "time_s", metric, points)
 
 
 def comparisons(results: dict, progress: bool = False) -> List[dict]:

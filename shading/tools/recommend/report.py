@@ -75,15 +75,11 @@ def write_html(path: str, result: dict, ranked, reference, display) -> str:
     configuration and the candidates on the error-against-time front
     (shading.tools.viewer's comparator), the chosen one first."""
     import numpy as np
-    from ..bench.metrics import pareto_front
+    from ..bench.metrics import front_sample
     from .. import viewer
     metric = result["metric"]
     seen = [c for c in ranked if c.get("image") is not None and np.isfinite(c[metric])]
-    front = [seen[i] for _, _, i in pareto_front([(c["time_s"], c[metric], i)
-                                                  for i, c in enumerate(seen)])]
-    if len(front) > HTML_FRONT:
-        keep = np.unique(np.round(np.linspace(0, len(front) - 1, HTML_FRONT)).astype(int))
-        front = [front[i] for i in keep]
+    front = front_sample(seen, "time_s", metric, HTML_FRONT)
     chosen = [c for c in seen if result.get("integrator") is not None
               and c["label"] == (result.get("chosen_label") or "")]
     order = chosen + [c for c in front if c not in chosen]

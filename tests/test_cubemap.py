@@ -267,8 +267,9 @@ def prefilter_reference(roughness):
 def test_prefilter_constant_is_constant():
     c = (0.7, 0.2, 1.5)
     p = cm.prefilter_map(lambda o: L.Array3f(*c) + 0 * o, 32, levels=6, samples=16, like=L)
-    assert len(p.levels) == 6 and p.res == [cm.level_resolution(32, k) for k in range(6)]
-    assert p.res == [32, 23, 16, 16, 16, 16]             # 32 / 2^(k/2), at least 16
+    alphas = cm.level_alphas(6, 32)
+    assert len(p.levels) == 6 and p.res == [cm.level_resolution(32, a) for a in alphas]
+    assert p.res == [32, 32, 32, 32, 16, 16]      # ceil(5 / alpha), at most 32, at least 16
     for lv in p.levels:
         assert np.abs(lv - np.array(c)).max() < 1e-5
     v = random_dirs(100)
@@ -276,29 +277,163 @@ def test_prefilter_constant_is_constant():
     assert np.abs(got - np.array(c)[:, None]).max() < 1e-5
 
 
+def test_level_layout():
+    """The mirror, then alphas geometric from 0.4 texels (2 / res rad) to 1
+    at a ratio near LEVEL_ALPHA_RATIO: 22 levels at res 128, alpha_1 =
+    0.00625; each level's face ceil(5 / alpha) texels, capped at res."""
+    assert cm.default_levels(128) == 22
+    a = cm.level_alphas(22, 128)
+    assert a[0] == pytest.approx(1e-4) and a[1] == pytest.approx(0.8 / 128) and a[-1] == 1.0
+    ratios = a[2:] / a[1:-1]
+    assert np.allclose(ratios, ratios[0]) and 1.25 < ratios[0] <= cm.LEVEL_ALPHA_RATIO
+    assert [cm.level_resolution(128, x) for x in (1e-4, 0.02, 0.05, 0.2, 1.0)] == [128, 128, 100, 25, 16]
+
+
 def test_prefilter_roughness_zero_is_the_mirror():
-    """Level 0 (roughness 0, alpha 1e-4) reproduces the source radiance in the
-    mirror direction: its texels equal the source cube map's within 1e-4
-    (lobe 1e-4 rad wide, texels 0.03 rad), lookups equal the radiance within
-    the source's bilinear error (measured 8.7e-4 at res 64)."""
+    """Level 0 is the source cube map itself; lookups at roughness 0 equal
+    the radiance within the source's bilinear error (measured 8.7e-4 at res
+    64)."""
     p = cm.prefilter_map(smooth, 64, levels=4, samples=16, like=L)
     src = cm.CubeMap.from_radiance(smooth, 64, L)
-    assert np.abs(p.levels[0] - src.texels).max() < 1e-4
+    assert np.abs(p.levels[0] - src.texels).max() < 1e-6
     v = random_dirs(2000)
     assert np.abs(np.array(p.lookup(arr(v), 0.0)) - np.array(smooth(arr(v)))).max() < 2e-3
 
 
 def test_prefilter_interpolates_between_levels():
-    """A lookup reads the two levels around level_of_roughness: halfway
-    between levels 0 and 1 of 3 is r (2 - r) = 1/4, r = 1 - sqrt(3/4)."""
-    p = cm.prefilter_map(smooth, 16, levels=3, samples=16, like=L)
+    """A lookup reads the two levels around level_of_alpha: halfway in log
+    alpha between levels 1 and 2 at alpha = sqrt(alpha_1 alpha_2), halfway
+    in alpha^2 between the mirror and level 1 at alpha^2 = (alpha_0^2 +
+    alpha_1^2) / 2; at roughness 1 the last level."""
+    p = cm.prefilter_map(smooth, 16, levels=4, samples=16, like=L)
     v = arr(random_dirs(200))
-    assert cm.level_of_roughness(1.0 - math.sqrt(0.75), 3) == pytest.approx(0.5)
-    np.testing.assert_allclose(p.roughness, [0.0, 1.0 - math.sqrt(0.5), 1.0])
-    mid = np.array(p.lookup(v, 1.0 - math.sqrt(0.75)))
-    ends = 0.5 * (np.array(p.level(0).lookup(v)) + np.array(p.level(1).lookup(v)))
-    assert np.abs(mid - ends).max() < 1e-5
-    np.testing.assert_allclose(np.array(p.lookup(v, 1.0)), np.array(p.level(2).lookup(v)), atol=1e-6)
+    a = p.alphas
+    np.testing.assert_allclose(p.roughness[1:], np.sqrt(a[1:]))
+
+    def mid(k, alpha):
+        got = np.array(p.lookup(v, math.sqrt(alpha)))
+        ends = 0.5 * (np.array(p.level(k).lookup(v)) + np.array(p.level(k + 1).lookup(v)))
+        return np.abs(got - ends).max()
+    assert mid(1, math.sqrt(a[1] * a[2])) < 1e-5
+    assert mid(0, math.sqrt(0.5 * (a[0] ** 2 + a[1] ** 2))) < 1e-5
+    np.testing.assert_allclose(np.array(p.lookup(v, 1.0)), np.array(p.level(3).lookup(v)), atol=1e-6)
+
+
+def _sun_tail_reference(theta, alpha, sigma, L_s, sky_L):
+    """P at angle theta from a Gaussian sun L_s exp(-t^2 / (2 sigma^2)) over a
+    constant sky: sky_L + ∫ L_sun g dl / ∫ g dl, g = D(h) max(n.l, 0) / 4,
+    by scipy: the sun's integral in its own polar coordinates (t, phi) out
+    to 6 sigma, the denominator in theta_l (1-D)."""
+    a2 = alpha * alpha
+
+    def D(cos_h):
+        return a2 / (np.pi * (cos_h * cos_h * (a2 - 1) + 1) ** 2)
+    n = np.array([math.sin(theta), 0.0, math.cos(theta)])
+
+    def g_of(l):
+        cos_l = float(n @ l)
+        if cos_l <= 0:
+            return 0.0
+        h = (n + l) / np.linalg.norm(n + l)
+        return D(float(n @ h)) / 4 * cos_l
+
+    def sun(t, ph):
+        l = np.array([math.sin(t) * math.cos(ph), math.sin(t) * math.sin(ph), math.cos(t)])
+        return L_s * math.exp(-t * t / (2 * sigma * sigma)) * g_of(l) * math.sin(t)
+    num = integrate.dblquad(sun, 0, 2 * np.pi, 0, 6 * sigma, epsabs=0, epsrel=1e-7)[0]
+    den = integrate.quad(lambda tl: D(math.cos(tl / 2)) / 4 * math.cos(tl) * 2 * np.pi
+                         * math.sin(tl), 0, np.pi / 2, epsabs=0, epsrel=1e-10, limit=200,
+                         points=[min(20 * alpha, 1.5)])[0]
+    return sky_L + num / den
+
+
+def test_prefilter_finds_a_small_suns_tails():
+    """A Gaussian sun (sigma 2 degrees, 20000 x the sky) seen through GGX
+    tails, at texel centres of levels alpha 0.0063 and 0.079, 10-30 degrees
+    from the sun (where the sun's own radiance is below 1e-4 of the sky's,
+    so the source cube's bilinear error on its flank, +8 % at 5 degrees,
+    does not enter), against scipy (_sun_tail_reference): the sun through
+    the tails is 0.1-30x the sky there.  With the environment samples of
+    the bright excess the estimate converges: every texel within 4 % at
+    1024 samples (measured: largest 1.3 %; at the default 64, 13 %: the
+    texels 3 degrees past the excess's edge are the hard case); GGX samples
+    alone (env_samples=False) are off by more than 10 % at 1024 samples
+    (measured 16 %; 171 % at 64)."""
+    sigma, L_s, sky_L = math.radians(2.0), 2.0e3, 0.1
+
+    def sun_env(o):
+        t = dr.acos(dr.minimum(dr.maximum(o.z, -1.0), 1.0))
+        return L.Array3f(sky_L + L_s * dr.exp(-t * t / (2 * sigma * sigma)))
+    p = cm.prefilter_map(sun_env, 128, levels=4, samples=1024, like=L)
+    plain = cm.prefilter_map(sun_env, 128, levels=4, samples=1024, env_samples=False, like=L)
+    errors, errors_plain = [], []
+    for k in (1, 2):
+        alpha, r = p.alphas[k], p.res[k]
+        d = cm.texel_directions_np(r)[4]             # face +z: the sun at its centre
+        th = np.degrees(np.arccos(np.clip(d[..., 2], -1, 1)))
+        for want in (10.0, 15.0, 30.0):
+            i, j = np.unravel_index(np.argmin(np.abs(th - want)), th.shape)
+            ref = _sun_tail_reference(math.radians(th[i, j]), alpha, sigma, L_s, sky_L)
+            errors.append(p.levels[k][4, i, j, 0] / ref - 1)
+            errors_plain.append(plain.levels[k][4, i, j, 0] / ref - 1)
+    worst, worst_plain = np.abs(errors).max(), np.abs(errors_plain).max()
+    assert worst < 0.04 and worst_plain > 0.1, (np.round(errors, 4), np.round(errors_plain, 4))
+
+
+def test_prefilter_derivatives_are_the_frozen_estimators():
+    """prefilter_attached's derivatives (the custom adjoint: only the texels
+    a lookup reads are computed again; the forward tangent: the prefilter of
+    the tangent) against central differences of the prefilter itself with
+    its sampling (excess split, environment samples) frozen, on an
+    environment with a bright excess: the estimator is then linear in the
+    texels, so the differences are exact up to float rounding."""
+    res = 16
+    src = cm.CubeMap.from_radiance(smooth, res, L).texels.copy()
+    src[4, 7:9, 7:9] *= 40.0                               # a bright patch: an excess
+    flat = src.reshape(-1, 3)
+
+    def cube(t):
+        return L.Array3f(*(L.Float(c) for c in np.asarray(t, dtype=np.float32).T))
+    p = cm.prefilter_map(cm.CubeMap(src, L).lookup, res, levels=5, samples=16, like=L)
+    assert not p.sampler.empty
+    d = random_dirs(300, seed=4)
+    rough = rng(5).random(300)
+    weights = rng(6).uniform(0.0, 1.0, (3, 300))
+
+    def image(t):
+        levels = [np.array(x) for x in cm._prefilter_levels(L, cube(t), p.params, p.sampler)]
+        q = cm.PrefilteredMap([lv.T.reshape(6, r, r, 3) for lv, r in zip(levels, p.res)], L)
+        return np.array(q.lookup(arr(d), L.Float(rough)), dtype=np.float64)
+    x = cube(flat)
+    dr.enable_grad(x)
+    # prefilter_attached reads the radiance at the source texels' directions,
+    # in texel order: hand it the texels themselves
+    att = cm.prefilter_attached(p, lambda o: x, like=L)
+    out = att.lookup(arr(d), L.Float(rough))
+    dr.backward(dr.sum(dr.dot(out, L.Array3f(*(L.Float(w) for w in weights)))))
+    grad = np.array(dr.grad(x)).T
+    step = 0.5
+    for texel, c in ((4 * res * res + 7 * res + 7, 0), (4 * res * res + 8 * res + 9, 1),
+                     (2 * res * res + 3, 2)):
+        up, down = flat.copy(), flat.copy()
+        up[texel, c] += step
+        down[texel, c] -= step
+        cd = ((image(up) - image(down)) * weights).sum() / (2 * step)
+        assert grad[texel, c] == pytest.approx(cd, rel=1e-3, abs=1e-4), (texel, c)
+    # forward: the tangent along one texel, every lookup
+    y = cube(flat)
+    dr.enable_grad(y)
+    att = cm.prefilter_attached(p, lambda o: y, like=L)
+    out = att.lookup(arr(d), L.Float(rough))
+    t = np.zeros_like(flat)
+    t[4 * res * res + 7 * res + 7, 0] = 1.0
+    dr.set_grad(y, cube(t))
+    fw = np.array(dr.forward_to(out))
+    up, down = flat.copy(), flat.copy()
+    up[4 * res * res + 7 * res + 7, 0] += step
+    down[4 * res * res + 7 * res + 7, 0] -= step
+    np.testing.assert_allclose(fw, (image(up) - image(down)) / (2 * step), atol=2e-5)
+    assert np.abs(fw).max() > 0.01
 
 
 def test_prefilter_against_scipy_at_zenith():
@@ -311,7 +446,8 @@ def test_prefilter_against_scipy_at_zenith():
     sampling with 64 samples reads blurred mips, which lowers a concave
     peak: bounded by 6 % and required to be low."""
     z = L.Array3f(0, 0, 1)
-    rough = tuple(float(r) for r in cm.level_roughness(6)[2:])
+    rough = tuple(float(r) for r in cm.prefilter_map(sky, 32, levels=6, samples=1,
+                                                     like=L).roughness[2:])
     ref = np.array([prefilter_reference(r) for r in rough])
     assert abs(ref[-1] - 2 / 3) < 1e-9
     plain = cm.prefilter_map(sky, 32, levels=6, samples=256, fis=False, like=L)
@@ -323,21 +459,24 @@ def test_prefilter_against_scipy_at_zenith():
 
 
 def test_filtered_importance_sampling_does_not_alias():
-    """A 4-degree sun (50) over a dim sky (0.1): against a 2048-sample plain
-    reference, 16 samples (more on the rough levels, their set rotated per
-    texel above roughness 0.25) without FIS miss or hit the sun texel by
-    texel (relative RMS error 0.10 - 0.68 at levels 2 - 5, measured at res
-    32); with FIS 0.056 - 0.092, below 0.7 of it at every level."""
+    """A 4-degree sun (50) over a dim sky (0.1), GGX samples alone (no
+    environment samples: FIS itself is under test): against a 2048-sample
+    plain reference, 16 samples (more on the rough levels, their set
+    rotated per texel above alpha 0.0625) without FIS miss or hit the sun
+    texel by texel (relative RMS error 0.23 - 1.4 at levels 2 - 5, measured
+    at res 32); with FIS 0.10 - 0.15, below 0.7 of it at every level."""
     sd = np.array([0.3, 0.2, 0.93]) / np.linalg.norm([0.3, 0.2, 0.93])
     cos_r = math.cos(math.radians(4))
 
     def sun(o):
         return L.Array3f(0.1 + dr.select(o.x * sd[0] + o.y * sd[1] + o.z * sd[2] > cos_r, 50.0, 0.0))
-    ref = cm.prefilter_map(sun, 32, levels=6, samples=2048, fis=False, like=L)
+    ref = cm.prefilter_map(sun, 32, levels=6, samples=2048, fis=False, env_samples=False,
+                           like=L)
 
     def rel_rms(p):
         return np.array([np.sqrt(np.mean((p.levels[k] - ref.levels[k]) ** 2) / np.mean(ref.levels[k] ** 2))
                          for k in range(2, 6)])
-    plain = rel_rms(cm.prefilter_map(sun, 32, levels=6, samples=16, fis=False, like=L))
-    fis = rel_rms(cm.prefilter_map(sun, 32, levels=6, samples=16, like=L))
-    assert (fis < 0.15).all() and (fis < 0.7 * plain).all(), (plain, fis)
+    plain = rel_rms(cm.prefilter_map(sun, 32, levels=6, samples=16, fis=False,
+                                     env_samples=False, like=L))
+    fis = rel_rms(cm.prefilter_map(sun, 32, levels=6, samples=16, env_samples=False, like=L))
+    assert (fis < 0.2).all() and (fis < 0.7 * plain).all(), (plain, fis)

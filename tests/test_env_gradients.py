@@ -7,7 +7,16 @@ forward (the image's derivative along one texel, every pixel) and
 backward (the gradient of a weighted image sum, several texels and the
 scale).  The reference is the primal renderer itself, differenced; the
 gradient path (the precompute run again in Dr.Jit under AD) is a separate
-implementation of the derivative."""
+implementation of the derivative.
+
+The split sum's bright excess (shading.realtime.ibl.cubemap.EnvSampler) is
+chosen from the environment itself, so the primal prefilter is linear in
+the texels only with its sampling held fixed: these integrator-level tests
+switch the excess off (every texel in the filtered remainder), and
+tests/test_cubemap.py checks the excess's derivative against central
+differences of the prefilter with its sampling frozen."""
+import math
+
 import drjit as dr
 import mitsuba as mi
 import numpy as np
@@ -44,6 +53,12 @@ def _image(scene, params, key, value):
     params[key] = type(params[key])(value)
     params.update()
     return np.array(mi.render(scene, spp=1, seed=SEED), dtype=np.float64)
+
+
+@pytest.fixture(autouse=True)
+def _no_excess(monkeypatch):
+    from shading.realtime.ibl import cubemap
+    monkeypatch.setattr(cubemap, "EXCESS_MEAN", math.inf)
 
 
 @pytest.mark.parametrize("diffuse, specular", METHODS)

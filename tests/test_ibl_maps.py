@@ -60,9 +60,12 @@ def test_split_sum_is_exact_for_a_constant_environment(material):
 
 
 def test_split_sum_error_grows_toward_grazing_under_the_sun():
-    # measured (2^15 samples): roughness 0.5: |err| 0.18, 0.13 at 0, 10 deg
-    # and 0.71, 0.80 at 80, 89; roughness 1: 0.04, 0.41 and 2.19, 2.15
-    m = M.split_sum_map("tiny", "sun", "metal", roughness=(0.5, 1.0), angles=(0, 10, 80, 89),
+    # measured (2^15 samples): roughness 0.3: |err| 0.15, 0.15 at 0, 10 deg
+    # and 0.82, 0.94 at 80, 89; roughness 0.5: 0.11, 0.05 and 0.71, 0.83.
+    # (Roughness 1 was here too: its 2.19 at 80 degrees was the former
+    # levels' noise at the tiny map's 16 samples; the split sum's own error
+    # there is 0.3-0.5 from 20 degrees on, not growing toward grazing.)
+    m = M.split_sum_map("tiny", "sun", "metal", roughness=(0.3, 0.5), angles=(0, 10, 80, 89),
                         samples=1 << 15)
     e = np.abs(m["error"])
     for i in range(e.shape[0]):

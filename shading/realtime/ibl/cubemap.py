@@ -50,10 +50,10 @@ import numpy as np
 
 from ... import bounds
 from ...models import microfacet, pbr
-from ...frame import to_world
+from ...frame import basis_from_normal, to_world
 from .sh import (SUPERSAMPLE, _module, cell_mean_radiance, cell_mean_radiance_dr,
                  radiance_numpy, sphere_quadrature)
-from ...rng import make_rng
+from ...rng import tea
 from ...warp import hammersley
 
 #: Per face: (major axis, s axis U, t axis V), d = major + s U + t V
@@ -106,45 +106,102 @@ WEIGHT_SUM_MIN = 1e-20
 #: block-summed intermediate (3 floats a lane) near 50 MB.
 PREFILTER_CHUNK = 1 << 22
 
-#: Default prefilter levels (Karis 2013 uses the mip chain of a 128^2 or
-#: 256^2 map, 5-8 levels; see level_roughness for where they sit).
-PREFILTER_LEVELS = 10
+#: The narrowest filtered level's lobe in source texels: its GGX alpha is
+#: ALPHA_TEXELS x (2 / res), a texel's angle at a face centre (alpha
+#: 0.0063 at res 128: a lobe about as wide as a texel, below which a level
+#: differs from the mirror only by its tails, which the lookup takes in
+#: alpha^2 from the mirror: see level_of_alpha).
+ALPHA_TEXELS = 0.4
+
+#: Target ratio of successive levels' alphas.  GGX is self-similar in
+#: alpha (D_alpha(theta) ~ g(theta / alpha) / alpha^2 for small alpha),
+#: so levels at a constant ratio interpolate every lobe width equally well;
+#: at the default 128^2 that is 21 levels.
+LEVEL_ALPHA_RATIO = 1.3
+
+#: Face resolution of a filtered level of GGX alpha: ceil(RES_PER_ALPHA /
+#: alpha) (a texel of 2 / res rad at most 0.4 alpha: bilinear reads lower a lobe-wide peak by < 1 %),
+#: capped at the map's res and at least min(LEVEL_RES_MIN, res).
+RES_PER_ALPHA = 5.0
+
+#: GGX samples of the roughest level per sample of the narrowest (wide
+#: lobes over a small bright source; the environment samples below take
+#: the source itself): level k takes samples (1 + (this - 1) r_k).
+PREFILTER_SAMPLES_GROWTH = 4
+
+#: The source's bright excess: each texel's radiance above EXCESS_MEAN
+#: times the environment's mean luminance (in luminance, the texel's RGB
+#: scaled) is prefiltered apart from the rest (see prefilter_map): GGX
+#: samples read it at mip 0 and environment samples take it in proportion
+#: to its power, so a small bright source's contribution through the GGX
+#: tails (P ~ alpha^2 / theta^4 far from the lobe) is found at every
+#: texel, not by one GGX sample in thousands, and the filtered mips of the
+#: remainder hold no sun to smear (at 4x the mean, the sun's plateau left in
+#: the remainder was 10 % of the roughest level beside it, read blurred).
+#: Quick split-sum map under the sun: levels' error within a tenth of the
+#: own in 53 of 63 cells at 1x, 52 at 2x and 4x (sampling noise decides).
+EXCESS_MEAN = 1.0
+
+#: Environment samples per texel per GGX sample (on the excess alone).
+ENV_SAMPLE_FRACTION = 1.0
+
+#: Entries of the environment sampler's table: texel j holds
+#: round-down-consistent count_j of them (its exact pmf count_j / size), so
+#: a sample is one gather; texels below 1 / size of the power are left to
+#: the GGX samples.
+ENV_TABLE_SIZE = 1 << 16
 
 #: Salt of the prefilter's per-texel rotations of its point set, and the
-#: roughness above which a level's texels rotate it (see _prefilter_texels).
+#: alpha above which a level's texels rotate it (see _prefilter_texels);
+#: salt of the environment samples.
 SALT_PREFILTER = 0x9F11
-ROTATE_ROUGHNESS_MIN = 0.25
-
-#: GGX samples of the roughest level per sample of level 0 (a wide lobe
-#: over a small bright source needs more of them, filtered importance
-#: sampling or not); level k takes samples (1 + (this - 1) r_k).
-PREFILTER_SAMPLES_GROWTH = 16
+SALT_ENV_SAMPLES = 0x9F12
+ROTATE_ALPHA_MIN = 0.0625
 
 
-def level_of_roughness(roughness, levels: int):
-    """The continuous level index of a (perceptual) roughness in [0, 1]:
-    (levels - 1) r (2 - r), Filament's quadratic roughness-to-LOD mapping
-    (Filament documentation, "Image based lights: pre-filtered importance
-    sampling"), so that the levels crowd where the lobe is narrow and
-    changes fastest; its inverse is :func:`level_roughness`."""
-    r = roughness
-    return (levels - 1) * r * (2.0 - r)
-
-
-def level_roughness(levels: int) -> np.ndarray:
-    """The roughness of each level: r_k = 1 - sqrt(1 - k / (levels - 1))
-    (0, 0.057, 0.114, ..., 1 at 10 levels; the inverse of
-    :func:`level_of_roughness`)."""
+def level_alphas(levels: int, res: int) -> np.ndarray:
+    """The GGX alpha of each level: level 0 is the mirror (ALPHA_MIN), level
+    1 alpha_1 = ALPHA_TEXELS 2 / res (capped at 1), the rest geometric from
+    alpha_1 to 1 (self-similar lobes: see LEVEL_ALPHA_RATIO)."""
+    levels = int(levels)
     if levels < 2:
-        return np.zeros(max(levels, 1))
-    return 1.0 - np.sqrt(1.0 - np.arange(levels) / (levels - 1))
+        return np.full(max(levels, 1), float(microfacet.ALPHA_MIN))
+    a1 = min(ALPHA_TEXELS * 2.0 / int(res), 1.0)
+    return np.concatenate([[float(microfacet.ALPHA_MIN)], np.geomspace(a1, 1.0, levels - 1)])
 
 
-def level_resolution(res: int, k: int) -> int:
-    """Face resolution of level k: res / 2^(k/2) (half a mip per level:
-    the levels are twice as dense in roughness as a mip chain), at least
-    min(LEVEL_RES_MIN, res)."""
-    return max(int(round(res / 2.0 ** (0.5 * k))), min(LEVEL_RES_MIN, res))
+def default_levels(res: int) -> int:
+    """Levels at LEVEL_ALPHA_RATIO from alpha_1 to 1 (21 at res 128, 15 at
+    32, 11 at 8), plus the mirror."""
+    a1 = min(ALPHA_TEXELS * 2.0 / int(res), 1.0)
+    return 2 + max(int(math.ceil(math.log(1.0 / a1) / math.log(LEVEL_ALPHA_RATIO) - 1e-9)), 0)
+
+
+def level_of_alpha(alpha, alphas):
+    """The continuous level index of a GGX alpha: between the mirror and
+    level 1 linear in alpha^2 (a lobe below a texel: the level differs from
+    the mirror by its tails, which scale as alpha^2), above it linear in
+    log alpha (the levels' self-similar spacing, LEVEL_ALPHA_RATIO).
+    Works on Dr.Jit floats and numbers; ``alphas``: level_alphas."""
+    n = len(alphas)
+    if n < 2:
+        return 0.0 * alpha
+    a0, a1 = float(alphas[0]), float(alphas[1])
+    low = (alpha * alpha - a0 * a0) / (a1 * a1 - a0 * a0)
+    if n < 3:
+        return low
+    q = math.log(float(alphas[2]) / a1)
+    high = 1.0 + dr.log(dr.maximum(alpha, a1) / a1) / q
+    return dr.select(alpha <= a1, low, high) if not isinstance(alpha, (int, float)) \
+        else (low if alpha <= a1 else 1.0 + math.log(alpha / a1) / q)
+
+
+def level_resolution(res: int, alpha: float) -> int:
+    """Face resolution of a level of GGX ``alpha``: ceil(RES_PER_ALPHA /
+    alpha), capped at res, at least min(LEVEL_RES_MIN, res); the mirror
+    (ALPHA_MIN) and every narrow level keep res."""
+    want = int(math.ceil(RES_PER_ALPHA / max(float(alpha), 1e-6)))
+    return max(min(want, int(res)), min(LEVEL_RES_MIN, int(res)))
 
 
 # ---------------------------------------------------------------------------
@@ -504,7 +561,9 @@ def _irradiance_texels(m, weighted, omega, res):
         # in bounds: t < T (the chunk stops at T), q < Q (idx % Q)
         cos = dr.maximum(dr.dot(dr.gather(m.Array3f, nrm, t), dr.gather(m.Array3f, omega, q)), 0.0)
         # in bounds: q < Q, as above
-        part = dr.block_sum(dr.gather(m.Array3f, weighted, q) * cos, Q)
+        val = dr.gather(m.Array3f, weighted, q) * cos
+        dr.eval(val)        # once: block_sum would evaluate each channel's lanes anew
+        part = dr.block_sum(val, Q)
         dr.scatter(E, part, dr.arange(m.UInt32, count) + a)   # in bounds: a + count <= T
         if not dr.grad_enabled(weighted):
             dr.eval(E)                  # one chunk at a time in memory
@@ -535,12 +594,13 @@ def _texels_dr(texels, m):
 # ---------------------------------------------------------------------------
 
 class PrefilteredMap:
-    """Prefiltered radiance per roughness level (Karis 2013), looked up at
+    """Prefiltered radiance per GGX level (Karis 2013), looked up at
     (reflection direction, roughness): bilinear within a level, linear
-    between the two nearest levels, level k <-> roughness k/(levels - 1).
+    between the two levels around :func:`level_of_alpha`.
 
-    Attributes: ``levels`` (list of numpy (6, r_k, r_k, 3)), ``roughness``
-    (numpy, per level), ``res`` (per level).
+    Attributes: ``levels`` (list of numpy (6, r_k, r_k, 3)), ``alphas`` and
+    ``roughness`` (numpy, per level: :func:`level_alphas` of the level
+    count and level 0's resolution), ``res`` (per level).
     """
 
     def __init__(self, levels, module):
@@ -548,7 +608,9 @@ class PrefilteredMap:
         self._stack = _CubeStack(levels, module)
         self.levels = self._stack.levels
         self.res = self._stack.res
-        self.roughness = level_roughness(len(levels))
+        self.alphas = level_alphas(len(levels), self.res[0])
+        self.roughness = np.sqrt(self.alphas)
+        self.roughness[0] = 0.0
 
     def attached(self, levels):
         """A copy whose lookups read ``levels`` (Array3f per level, e.g.
@@ -570,116 +632,304 @@ class PrefilteredMap:
         m = self.module
         n = len(self.levels)
         r = bounds.clamp(m.Float(roughness) + dr.zeros(m.Float, dr.width(d)), 0.0, 1.0)
-        x = level_of_roughness(r, n)
+        x = bounds.clamp(level_of_alpha(pbr.alpha_from_roughness(r), self.alphas), 0.0, n - 1.0)
         k0 = dr.minimum(dr.floor(x), max(n - 2, 0))
         t = x - k0
-        k0 = m.UInt32(k0)                                      # r in [0, 1]: k0 <= n - 2
+        k0 = m.UInt32(k0)                                      # x in [0, n - 1]: k0 <= n - 2
         k1 = dr.minimum(k0 + 1, n - 1)
         return dr.lerp(self._stack.lookup(d, k0, active), self._stack.lookup(d, k1, active), t)
 
 
-def prefilter_map(radiance, res=128, levels=PREFILTER_LEVELS, samples=64,
-                  source_res=None, fis=True, lod_bias=FIS_LOD_BIAS, like=None):
+def prefilter_map(radiance, res=128, levels=None, samples=64, source_res=None, fis=True,
+                  lod_bias=FIS_LOD_BIAS, env_samples=True, like=None):
     """Split-sum prefiltered environment (Karis 2013) with filtered
-    importance sampling (Křivánek & Colbert 2008).
+    importance sampling (Křivánek & Colbert 2008) and environment samples
+    of its bright excess.
 
     Ref: Karis 2013, "Real Shading in Unreal Engine 4", Eq. 5 and the
-    PrefilterEnvMap listing: with n = v = r, texel n of level k holds
-        Σ_i L(l_i) max(n.l_i, 0) / Σ_i max(n.l_i, 0),
-    h_i GGX-sampled with alpha = alpha_from_roughness(r_k) (the
-    visible-normal sampler at v = n samples D(h) (n.h)), l_i = 2 (n.h_i) h_i
-    - n, over the first samples (1 + (PREFILTER_SAMPLES_GROWTH - 1) r_k)
-    Hammersley points, rotated per texel by a seeded shift (Cranley-
-    Patterson; deterministic).  The
-    levels sit at r_k = :func:`level_roughness` (Filament's quadratic
-    roughness-to-level mapping: dense where the lobe is narrow), each at
-    its own resolution :func:`level_resolution` and sample count; a
-    lookup reads the two levels around :func:`level_of_roughness`.  With 6
-    levels linear in roughness (this module's former layout) a sun's
-    highlight read between levels was up to 12x too bright (the bench's
-    split-sum map).  Each L(l_i) is a trilinear read of the source
-    cube map's mip chain at Křivánek & Colbert's
-        lod = max(0.5 log2(Ω_s / Ω_p) + lod_bias, 0),
-        Ω_s = 1 / (samples pdf(l_i)),  pdf(l) = D(h) / 4  (n = v),
-        Ω_p = 4 pi / (6 source_res^2).
+    PrefilterEnvMap listing: with n = v = r, texel n of a level of GGX
+    alpha holds
+        P(n) = ∫ L(l) g(l) dl / ∫ g(l) dl,  g(l) = D(h) max(n.l, 0) / 4,
+    h = normalize(n + l) (Karis' Σ L(l_i) (n.l_i) / Σ (n.l_i) over GGX
+    samples estimates it; D(h)/4 is their density at n = v).  Here:
+    - levels (:func:`level_alphas`): the mirror, then alphas geometric
+      from a lobe one source texel wide to 1 (GGX is self-similar in
+      alpha), each at its own resolution :func:`level_resolution`; a lookup
+      interpolates in log alpha (alpha^2 below level 1).  Linear in
+      roughness over 6 levels (the former layout) a sun's highlight read
+      between levels was up to 12x too bright (the bench's split-sum map);
+      Filament's quadratic roughness-to-level mapping over 10 levels still
+      left errors of 25 % in the GGX tails near a sun;
+    - L = L_c + L_x, the excess L_x above EXCESS_MEAN x the mean luminance
+      (:class:`EnvSampler`).  L_c by Karis' estimator over GGX samples
+      (Hammersley, rotated per texel above ROTATE_ALPHA_MIN), each a
+      trilinear read of L_c's mip chain at Křivánek & Colbert's lod =
+      max(0.5 log2(Ω_s / Ω_p) + lod_bias, 0), Ω_s = 1 / (samples pdf),
+      Ω_p = 4 pi / (6 source_res^2).  L_x by multiple importance sampling
+      (Veach 1997, Sec. 9.2, power heuristic) of the same GGX samples and
+      ENV_SAMPLE_FRACTION environment samples per GGX sample in proportion
+      to L_x's power, both reading its mip 0 (a filtered read of a sun
+      would count it where the environment samples count it too), over
+      the same denominator Σ (n.l_i).
+    Level 0 is the source cube itself when source_res == res.
 
     Args:
         radiance: callable, Array3f of unit directions -> Array3f RGB.
-        res: face resolution of level 0, >= 2; level k has
-            :func:`level_resolution` (res, k).
-        levels: roughness levels (>= 1).
-        samples: GGX samples per texel of level 0 (more on rougher levels).
+        res: face resolution of the narrow levels, >= 2.
+        levels: level count (>= 1; default :func:`default_levels`).
+        samples: GGX samples per texel of level 1 (more on rougher levels).
         source_res: face resolution of the radiance cube map sampled from
             ``radiance`` (default res), with its box mip chain.
         fis: filtered importance sampling; False reads mip 0 only (plain
             importance sampling: aliases with few samples).
         lod_bias: added to the FIS lod (default FIS_LOD_BIAS).
+        env_samples: False: no excess, GGX samples alone (Karis' estimator).
         like: Dr.Jit module or array naming the backend.
     Returns: PrefilteredMap.
     """
     m = _module(like)
-    levels, samples = int(levels), int(samples)
+    res = int(res)
+    levels = default_levels(res) if levels is None else int(levels)
+    samples = int(samples)
     if levels < 1 or samples < 1:
         raise ValueError(f"prefilter_map: levels and samples must be >= 1, got {levels}, {samples}")
     source_res = int(source_res or res)
     base = CubeMap.from_radiance(radiance, source_res, m)
-    params = dict(res=int(res), levels=levels, samples=samples, source_res=source_res,
-                  fis=bool(fis), lod_bias=float(lod_bias))
-    out = [np.array(t, dtype=np.float64).T.reshape(6, level_resolution(res, k),
-                                                   level_resolution(res, k), 3)
-           for k, t in enumerate(_prefilter_levels(m, _CubeStack(mip_chain(base.texels), m),
-                                                   params))]
+    params = dict(res=res, levels=levels, samples=samples, source_res=source_res,
+                  fis=bool(fis), lod_bias=float(lod_bias), env_samples=bool(env_samples))
+    sampler = EnvSampler(base.texels, m, EXCESS_MEAN if env_samples else math.inf)
+    texels = _texels_dr(base.texels, m)
+    alphas = level_alphas(levels, res)
+    out = [np.array(t, dtype=np.float64).T.reshape(6, level_resolution(res, a),
+                                                   level_resolution(res, a), 3)
+           for a, t in zip(alphas, _prefilter_levels(m, texels, params, sampler))]
     pm = PrefilteredMap(out, m)
     pm.params = params
+    pm.sampler = sampler
     return pm
 
 
-def _prefilter_levels(m, source, params):
-    """The levels of :func:`prefilter_map` from its ``source`` stack (the
-    radiance cube and its mips), each an Array3f in texel order;
-    differentiable in the source's data."""
+class EnvSampler:
+    """The bright excess of a source cube and directions in proportion to
+    its power.
+
+    Split: texel j of luminance y_j keeps L_j min(1, tau / y_j) in the
+    remainder and gives L_j (1 - min(1, tau / y_j)) to the excess, tau =
+    ``excess_mean`` x the solid-angle-weighted mean luminance (a fixed
+    per-texel scale, made from the primal: linear in the texels, so a
+    gradient path splits as the primal does).
+
+    Sampling: a table of ENV_TABLE_SIZE entries, texel j owning the entries
+    whose centre falls in its interval of the excess power's CDF (power =
+    excess luminance x solid angle), so pmf_j = count_j / size exactly (0
+    below one entry's worth: the GGX samples cover those); uniform in face
+    coordinates inside the texel; one gather a sample.  The density of a
+    direction is its texel's pmf_j over the texel's solid angle there:
+    pdf_omega = pmf_j (1 + s^2 + t^2)^(3/2) / (2 / res)^2.  ``empty``: no
+    excess (constant or dark environments, or excess_mean = inf)."""
+
+    def __init__(self, texels, module, excess_mean=EXCESS_MEAN):
+        m = self.module = module
+        t = np.nan_to_num(np.asarray(texels, dtype=np.float64), nan=0.0, posinf=0.0, neginf=0.0)
+        self.res = r = t.shape[1]
+        lum = np.maximum(0.212671 * t[..., 0] + 0.715160 * t[..., 1] + 0.072169 * t[..., 2], 0.0)
+        omega = texel_solid_angles_np(r)
+        tau = float(excess_mean) * float((lum * omega).sum() / (4.0 * math.pi))
+        keep = np.where(lum > tau, tau / np.maximum(lum, 1e-300), 1.0) if tau > 0 \
+            else np.ones_like(lum)
+        self.keep = keep                                     # numpy (6, r, r)
+        self._keep = m.Float(keep.reshape(-1).astype(np.float32))
+        power = (lum * (1.0 - keep) * omega).reshape(-1)
+        total = power.sum()
+        self.empty = not total > 0
+        if self.empty:
+            power = np.ones_like(power)
+            total = power.sum()
+        # the CDF runs along each face's Morton (Z-order) curve, so that
+        # samples stratified in the table's entries are stratified in 2-D
+        # over a bright region, not along its rows only
+        order = _morton_order(r)
+        cdf = np.cumsum(power[order]) / total
+        centres = (np.arange(ENV_TABLE_SIZE) + 0.5) / ENV_TABLE_SIZE
+        table = order[np.minimum(np.searchsorted(cdf, centres, side="right"), power.size - 1)]
+        counts = np.bincount(table, minlength=power.size)
+        self._table = m.UInt32(table.astype(np.uint32))
+        self._pmf = m.Float((counts / ENV_TABLE_SIZE).astype(np.float32))
+
+    def split(self, texels):
+        """(remainder, excess) of an Array3f of the cube's texels (texel
+        order), linear in them."""
+        return texels * self._keep, texels * (1.0 - self._keep)
+
+    def sample(self, u, v, w):
+        """Directions (unit Array3f) and their densities (1/sr) from three
+        uniform Floats in [0, 1)."""
+        m, r = self.module, self.res
+        e = bounds.cell(u * ENV_TABLE_SIZE, ENV_TABLE_SIZE)
+        j = dr.gather(m.UInt32, self._table, e)            # in bounds: e < ENV_TABLE_SIZE
+        face, rem = j // (r * r), j % (r * r)
+        row, col = rem // r, rem % r
+        s = 2.0 * (m.Float(col) + v) / r - 1.0
+        t = 2.0 * (m.Float(row) + w) / r - 1.0
+        g = [dr.gather(m.Float, a, face) for a in _face_axes(m)]  # in bounds: face < 6
+        major = [dr.gather(m.Float, a, face) for a in _face_majors(m)]  # in bounds: face < 6
+        d = m.Array3f(major[0] + s * g[0] + t * g[3], major[1] + s * g[1] + t * g[4],
+                      major[2] + s * g[2] + t * g[5])
+        pmf = dr.gather(m.Float, self._pmf, j)             # in bounds: j < 6 r^2 (the table's)
+        return dr.normalize(d), self._density(pmf, s, t)
+
+    def pdf(self, d):
+        """The density (1/sr) with which :meth:`sample` draws unit
+        directions d (0 for zero or non-finite d)."""
+        m, r = self.module, self.res
+        ok = bounds.all_finite(d) & (dr.maximum(dr.maximum(dr.abs(d.x), dr.abs(d.y)),
+                                                dr.abs(d.z)) > 0)
+        d = dr.select(ok, d, m.Array3f(0.0, 0.0, 1.0))
+        face, s, t = face_coords(d)
+        col = bounds.cell(0.5 * (s + 1.0) * r, r)
+        row = bounds.cell(0.5 * (t + 1.0) * r, r)
+        # in bounds: face < 6, row and col < r
+        p = dr.gather(m.Float, self._pmf, (face * r + row) * r + col, ok)
+        return dr.select(ok, self._density(p, s, t), 0.0)
+
+    def _density(self, pmf, s, t):
+        q = 1.0 + s * s + t * t
+        return pmf * q * dr.sqrt(q) * (0.25 * self.res * self.res)
+
+
+@functools.lru_cache(maxsize=None)
+def _morton_order(r: int) -> np.ndarray:
+    """Texel indices of a (6, r, r) cube, face by face, each face along
+    its Morton (Z-order) curve (row and column bits interleaved)."""
+    i, j = np.meshgrid(np.arange(r), np.arange(r), indexing="ij")
+    code = np.zeros((r, r), dtype=np.int64)
+    for b in range(max(int(r - 1).bit_length(), 1)):
+        code |= ((j >> b) & 1) << (2 * b) | ((i >> b) & 1) << (2 * b + 1)
+    within = np.argsort(code.reshape(-1), kind="stable")
+    return (np.arange(6)[:, None] * r * r + within[None, :]).reshape(-1)
+
+
+def _face_majors(m):
+    """The faces' major axes [x, y, z] as three Float arrays of ``m``."""
+    key = ("major", m)
+    if key not in _FACE_AXES:
+        _FACE_AXES[key] = [m.Float(FACES[:, 0, i]) for i in range(3)]
+    return _FACE_AXES[key]
+
+
+def _prefilter_chunks(m, texels, params, sampler, only=None):
+    """The texels of :func:`prefilter_map`'s levels from the source cube's
+    ``texels`` (Array3f in texel order; split by ``sampler``), in chunks:
+    yields (level k, numpy texel indices, Array3f values), differentiable
+    in the texels.  ``only``: per level the numpy indices to compute (None:
+    every texel); a texel's samples are seeded by its own index, so any
+    subset gives the values the whole level has there."""
     res, samples, lod_bias = params["res"], params["samples"], params["lod_bias"]
-    n_mips = len(source.levels) if params["fis"] else 1
-    omega_p = 4.0 * math.pi / (6.0 * params["source_res"] ** 2)
-    track = dr.grad_enabled(source.data)
-    out = []
-    for k, rough in enumerate(level_roughness(params["levels"])):
-        r_k = level_resolution(res, k)
-        alpha = float(pbr.alpha_from_roughness(float(rough)))
+    src_res = params["source_res"]
+    remainder, excess = sampler.split(texels)
+    mips = mip_chain_dr(remainder, src_res, m) if params["fis"] else [remainder]
+    source = _CubeStack([np.zeros((6, r, r, 3)) for r in
+                         _mip_resolutions(src_res, len(mips))], m).attached(mips)
+    bright = None if sampler.empty else \
+        _CubeStack([np.zeros((6, src_res, src_res, 3))], m).attached([excess])
+    omega_p = 4.0 * math.pi / (6.0 * src_res ** 2)
+    for k, alpha in enumerate(level_alphas(params["levels"], res)):
+        r_k = level_resolution(res, alpha)
+        ids = np.arange(6 * r_k * r_k) if only is None else np.asarray(only[k], dtype=np.int64)
+        if ids.size == 0:
+            continue
+        if k == 0 and src_res == res:
+            # in bounds: ids index the source cube's own 6 res^2 texels
+            yield k, ids, dr.gather(m.Array3f, texels, m.UInt32(ids.astype(np.uint32)))
+            continue
+        rough = math.sqrt(alpha) if k else 0.0
         n_k = int(round(samples * (1.0 + (PREFILTER_SAMPLES_GROWTH - 1) * rough)))
+        n_e = 0 if bright is None else max(int(round(ENV_SAMPLE_FRACTION * n_k)), 1)
         u = hammersley(n_k)
         u1, u2 = m.Float(u[0]), m.Float(u[1])
         normals = texel_directions_np(r_k).reshape(-1, 3)
-        texels = dr.zeros(m.Array3f, normals.shape[0])
-        per_chunk = max(PREFILTER_CHUNK // n_k, 1)
-        for a in range(0, normals.shape[0], per_chunk):
-            nd = normals[a:a + per_chunk]
-            part = _prefilter_texels(
-                m, nd, alpha, n_k, u1, u2, source, n_mips, omega_p, lod_bias, first=a, level=k,
-                rotate=bool(rough > ROTATE_ROUGHNESS_MIN))
-            # in bounds: the chunk's texels a .. a + len(nd) - 1 of the level
-            dr.scatter(texels, part, dr.arange(m.UInt32, nd.shape[0]) + a)
-            if not track:
-                dr.eval(texels)         # one chunk at a time in memory
-        out.append(texels)
+        per_chunk = max(PREFILTER_CHUNK // (n_k + n_e), 1)
+        for a in range(0, ids.size, per_chunk):
+            sel = ids[a:a + per_chunk]
+            nd, tid = normals[sel], m.UInt32(sel.astype(np.uint32))
+            num, den = _prefilter_texels(
+                m, nd, float(alpha), n_k, u1, u2, source, lod_bias, omega_p, tid,
+                level=k, rotate=bool(alpha > ROTATE_ALPHA_MIN), bright=bright,
+                sampler=sampler, n_env=n_e)
+            if n_e:
+                num += _prefilter_env_texels(m, nd, float(alpha), n_k, n_e, sampler, bright,
+                                             tid, level=k) * (n_k / n_e)
+            yield k, sel, num / dr.maximum(den, WEIGHT_SUM_MIN)
+
+
+def _prefilter_levels(m, texels, params, sampler):
+    """The levels of :func:`prefilter_map` (:func:`_prefilter_chunks`),
+    each an Array3f in texel order, evaluated a chunk at a time."""
+    out = [dr.zeros(m.Array3f, 6 * level_resolution(params["res"], a) ** 2)
+           for a in level_alphas(params["levels"], params["res"])]
+    for k, ids, part in _prefilter_chunks(m, texels, params, sampler):
+        # in bounds: the chunk's texels of level k
+        dr.scatter(out[k], part, m.UInt32(ids.astype(np.uint32)))
+        dr.eval(out[k])                 # one chunk at a time in memory
     return out
+
+
+class _PrefilterOp(dr.CustomOp):
+    """The prefiltered levels as a function of the source cube's texels,
+    with their own derivatives (the map is linear in the texels):
+
+    - forward (render_forward): the prefilter of the texels' tangent, one
+      precompute's cost;
+    - backward (render_backward): only the level texels whose adjoint is
+      non-zero (those a render's lookups read: their bilinear taps) are
+      computed again, under AD, and their adjoint sent back to the source
+      texels: a frame reads a small part of the map, so this costs a
+      fraction of a precompute where re-running the whole prefilter
+      under AD cost 2.1-2.4x one (res 128, 64 x 32 environment)."""
+
+    def eval(self, texels, pm):
+        self.pm, self.texels = pm, dr.detach(texels)
+        m = pm.module
+        return [_texels_dr(t, m) for t in pm.levels]
+
+    def forward(self):
+        pm = self.pm
+        d_texels = dr.detach(self.grad_in("texels"))
+        self.set_grad_out(_prefilter_levels(pm.module, d_texels, pm.params, pm.sampler))
+
+    def backward(self):
+        pm, m = self.pm, self.pm.module
+        grads = self.grad_out()
+        only = []
+        for g in grads:
+            a = np.abs(np.array(g, dtype=np.float32)).sum(axis=0)
+            only.append(np.nonzero(a > 0)[0])
+        src = m.Array3f(self.texels)
+        dr.enable_grad(src)
+        with dr.resume_grad():
+            loss = m.Float(0.0)
+            for k, ids, part in _prefilter_chunks(m, src, pm.params, pm.sampler, only):
+                # in bounds: ids are texels of level k (from its adjoint's length)
+                g = dr.gather(m.Array3f, dr.detach(grads[k]), m.UInt32(ids.astype(np.uint32)))
+                loss += dr.sum(dr.dot(part, g))
+            # one traversal: the source's split, mips and borders are shared
+            dr.backward_from(loss)
+        self.set_grad_in("texels", dr.grad(src))
 
 
 def prefilter_attached(pm, radiance, like=None):
     """The prefiltered map ``pm`` (from :func:`prefilter_map`) whose lookups
     carry the gradients of what ``radiance`` returns: the same texels,
-    their derivative the prefilter's, linear in the radiance (the gradient
-    path: the source cube, its mips, its border and the filtered samples
-    run again in Dr.Jit, tracked by AD)."""
+    their derivative the prefilter's, linear in the radiance (the source
+    cube read again under AD; the prefilter's derivative by
+    :class:`_PrefilterOp`, with the primal's samples)."""
     m = _module(like)
     p = pm.params
     d, _ = CubeMap.directions(p["source_res"], m)
-    src = m.Array3f(radiance(d))
-    mips = mip_chain_dr(src, p["source_res"], m)
-    stack = _CubeStack([np.zeros((6, r, r, 3)) for r in
-                        _mip_resolutions(p["source_res"], len(mips))], m).attached(mips)
-    dl = _prefilter_levels(m, stack, p)
-    return pm.attached([_texels_dr(t, m) + x - dr.detach(x) for t, x in zip(pm.levels, dl)])
+    texels = m.Array3f(radiance(d))
+    if not dr.grad_enabled(texels):
+        return pm
+    return pm.attached(list(dr.custom(_PrefilterOp, texels, pm)))
 
 
 def _mip_resolutions(res: int, count: int):
@@ -702,12 +952,40 @@ def fis_lod(pdf, samples, omega_p, lod_bias=FIS_LOD_BIAS):
     return 0.5 * dr.log2(omega_s / omega_p) + lod_bias
 
 
-def _prefilter_texels(m, normals, alpha, samples, u1, u2, source, n_mips, omega_p, lod_bias,
-                      first=0, level=0, rotate=False):
-    """One chunk of prefilter_map: numpy (T, 3) normals -> Array3f (T) RGB.
-    ``first``: the chunk's first texel in its level, ``level``: the level
-    (they seed each texel's rotation of the point set)."""
+def _uniforms(key, level, salt, count):
+    """``count`` uniform Floats in [0, 1) per lane, a hash of the lane's
+    UInt32 ``key`` and the level (TEA, 8 rounds): a function of the key
+    alone, so a texel draws the same numbers in any subset of its level
+    (PCG32 streams also depend on the lane's position in the array)."""
+    m = _module(key)
+    a, b = tea(key, m.UInt32(int(level) ^ int(salt)), 8)
+    out = []
+    while len(out) < count:
+        out += [m.Float(a >> 8) * (1.0 / (1 << 24)), m.Float(b >> 8) * (1.0 / (1 << 24))]
+        a, b = tea(a, b, 8)
+    return out[:count]
+
+
+def _mis_power(n_a, p_a, n_b, p_b):
+    """Power-heuristic weight of strategy a (n_a samples of density p_a)
+    against b: (n_a p_a)^2 / ((n_a p_a)^2 + (n_b p_b)^2) (Veach 1997,
+    Eq. 9.13, beta = 2); 0 where both densities vanish."""
+    a, b = dr.square(n_a * p_a), dr.square(n_b * p_b)
+    return dr.select(a > 0, a / dr.maximum(a + b, 1e-38), 0.0)
+
+
+def _prefilter_texels(m, normals, alpha, samples, u1, u2, source, lod_bias, omega_p, tid,
+                      level=0, rotate=False, bright=None, sampler=None, n_env=0):
+    """The GGX samples' sums over one chunk of prefilter_map's texels:
+    numpy (T, 3) normals -> (Array3f numerator, Float denominator) per
+    texel, Σ (L_c(l) + w_b L_x(l)) max(n.l, 0) and Σ max(n.l, 0): L_c the
+    filtered read of ``source`` (the remainder's mips), L_x the mip-0 read
+    of ``bright`` (the excess; none when None), w_b the power-heuristic
+    weight against ``n_env`` samples of ``sampler``.  ``tid``: the texels'
+    indices in their level (UInt32), ``level``: the level (they seed each
+    texel's rotation of the point set)."""
     T = normals.shape[0]
+    n_mips = len(source.res)
     idx = dr.arange(m.UInt32, T * samples)
     texel, i = idx // samples, idx % samples
     nrm = m.Array3f(*(m.Float(c) for c in normals.T))
@@ -717,13 +995,12 @@ def _prefilter_texels(m, normals, alpha, samples, u1, u2, source, n_mips, omega_
     # (h = n, so l = n) on every texel's own direction, and the texels
     # facing a small bright source all read it there: a bright spot around
     # the sun on the rough levels (+30 % at roughness 1).
-    # On narrow lobes (roughness <= ROTATE_ROUGHNESS_MIN) every sample lies
-    # near n anyway and the rotation would only add noise at a source's
-    # edge: the set stays as it is there.
+    # On narrow lobes (alpha <= ROTATE_ALPHA_MIN) every sample lies near n
+    # anyway and the rotation would only add noise at a source's edge: the
+    # set stays as it is there.
     x, y = dr.gather(m.Float, u1, i), dr.gather(m.Float, u2, i)  # in bounds: i < samples
     if rotate:
-        rng = make_rng(dr.arange(m.UInt32, T) + first, m.UInt32(level), SALT_PREFILTER)
-        sx, sy = rng.next_float32(), rng.next_float32()
+        sx, sy = _uniforms(tid, level, SALT_PREFILTER, 2)
         x = x + dr.gather(m.Float, sx, texel)                     # in bounds: texel < T
         y = y + dr.gather(m.Float, sy, texel)                     # in bounds: texel < T
     uu = m.Array2f(x - dr.floor(x), y - dr.floor(y))
@@ -731,7 +1008,6 @@ def _prefilter_texels(m, normals, alpha, samples, u1, u2, source, n_mips, omega_
     h_local = microfacet.sample_vndf_ggx(up, alpha, alpha, uu)
     l_local = 2.0 * h_local.z * h_local - up
     l = to_world(l_local, n)
-    cos_l = l_local.z
     # Density of l: G1(v) D(h) / (4 cos theta_v) = D(h) / 4 at v = n.
     pdf = microfacet.pdf_vndf_reflect_ggx(up, l_local, alpha, alpha)
     lod = bounds.clamp(fis_lod(pdf, samples, omega_p, lod_bias), 0.0, n_mips - 1.0)
@@ -739,7 +1015,36 @@ def _prefilter_texels(m, normals, alpha, samples, u1, u2, source, n_mips, omega_
     lt = lod - l0
     l0 = m.UInt32(l0)
     L = dr.lerp(source.lookup(l, l0), source.lookup(l, dr.minimum(l0 + 1, n_mips - 1)), lt)
-    wgt = dr.maximum(cos_l, 0.0)
-    num = dr.block_sum(L * wgt, samples)
-    den = dr.block_sum(dr.detach(wgt), samples)
-    return num / dr.maximum(den, WEIGHT_SUM_MIN)
+    wgt = dr.maximum(l_local.z, 0.0)
+    if bright is not None:
+        w_b = _mis_power(samples, pdf, n_env, sampler.pdf(dr.normalize(l))) if n_env else 1.0
+        L = L + bright.lookup(l, dr.zeros(m.UInt32, dr.width(l))) * w_b
+    val = L * wgt
+    dr.eval(val, wgt)       # once: block_sum would evaluate each channel's samples anew
+    return dr.block_sum(val, samples), dr.block_sum(wgt, samples)
+
+
+def _prefilter_env_texels(m, normals, alpha, n_lobe, n_env, sampler, bright, tid, level=0):
+    """The environment samples' sum over one chunk of prefilter_map's
+    texels: Σ w_e L_x(l) g(l) / p_e(l) (Array3f per texel), g = D(h)
+    max(n.l, 0) / 4, over n_env samples of ``sampler`` a texel (stratified
+    in its table, seeded by texel index ``tid`` and level), w_e the power heuristic
+    against the n_lobe GGX samples, L_x the mip-0 read of ``bright``."""
+    T = normals.shape[0]
+    idx = dr.arange(m.UInt32, T * n_env)
+    texel, i = idx // n_env, idx % n_env
+    nrm = m.Array3f(*(m.Float(c) for c in normals.T))
+    n = dr.gather(m.Array3f, nrm, texel)           # in bounds: texel < T (idx < T * n_env)
+    # in bounds: texel < T, the chunk's texels
+    u0, u1, u2 = _uniforms(dr.gather(m.UInt32, tid, texel) * n_env + i, level, SALT_ENV_SAMPLES, 3)
+    u = dr.minimum((m.Float(i) + u0) / n_env, 0.99999994)
+    l, p_e = sampler.sample(u, u1, u2)
+    s, t = basis_from_normal(n)
+    l_local = m.Array3f(dr.dot(l, s), dr.dot(l, t), dr.dot(l, n))
+    up = m.Array3f(0.0, 0.0, 1.0)
+    p_b = microfacet.pdf_vndf_reflect_ggx(up, l_local, alpha, alpha)   # D(h) / 4
+    w = _mis_power(n_env, p_e, n_lobe, p_b) * p_b * dr.maximum(l_local.z, 0.0)
+    L = bright.lookup(l, dr.zeros(m.UInt32, dr.width(l)))
+    val = dr.select(p_e > 0, L * (w / dr.maximum(p_e, PDF_MIN)), 0.0)
+    dr.eval(val)            # once: block_sum would evaluate each channel's samples anew
+    return dr.block_sum(val, n_env)

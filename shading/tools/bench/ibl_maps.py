@@ -89,8 +89,9 @@ SS_ANGLES = {"full": (0, 10, 20, 30, 40, 50, 60, 70, 75, 80, 85, 89),
 #: alone: 7 % at 2^20 under the sky's small sun).
 SS_SAMPLES = {"full": 1 << 18, "quick": 1 << 16, "tiny": 1 << 12}
 #: Samples of the exact prefiltered integral per split-sum cell (the
-#: split sum without its levels).
-SS_EXACT_SAMPLES = {"full": 1 << 16, "quick": 1 << 14, "tiny": 1 << 11}
+#: split sum without its levels; GGX and envmap samples by MIS): its
+#: relative standard error <= 0.1 % at 2^18 under the sun.
+SS_EXACT_SAMPLES = {"full": 1 << 20, "quick": 1 << 18, "tiny": 1 << 12}
 #: Prefiltered map of the split-sum map: (res, samples); full and quick are
 #: deferred's defaults (prefilter_res 128, prefilter_samples 64).
 SS_PREFILTER = {"full": (128, 64), "quick": (128, 64), "tiny": (32, 16)}
@@ -204,18 +205,22 @@ def split_sum_value(radiance, mu, roughness, base_color, metallic, pref, E_n, r_
     ``exact_samples`` > 0: the prefiltered radiance is Karis' integral
     computed exactly at the lookup's roughness
     (:func:`prefiltered_reference`, that many samples) instead of read from
-    ``pref``'s levels: the split sum without its levels' error."""
+    ``pref``'s levels: the split sum without its levels' error; then
+    returns (RGB, the luminance's standard error)."""
     import mitsuba as mi
     from shading.models.pbr import physical_params_pbr, split_sum_weights_pbr
     p = physical_params_pbr(mi.Color3f(base_color), mi.Float(metallic), mi.Float(roughness))
     diff_w, spec_w, r_eq = split_sum_weights_pbr(mi.Float(mu), p)
     if exact_samples:
-        P = prefiltered_reference(radiance, np.asarray(r_world, float).reshape(3, 1),
-                                  float(np.array(r_eq).ravel()[0]), exact_samples)
+        P, P_se = prefiltered_reference(radiance, np.asarray(r_world, float).reshape(3, 1),
+                                        float(np.array(r_eq).ravel()[0]), exact_samples,
+                                        with_se=True)
         spec = mi.Color3f(*(float(c) for c in np.asarray(P).reshape(3))) * spec_w
-    else:
-        r = mi.Array3f(*(mi.Float(float(c)) for c in r_world))
-        spec = mi.Color3f(pref.lookup(r, r_eq)) * spec_w
+        diff = diff_w * mi.Color3f(E_n)
+        return (np.array(spec + diff, dtype=np.float64).reshape(3),
+                float(P_se[0]) * _lum_np(np.array(spec_w, dtype=np.float64).reshape(3)))
+    r = mi.Array3f(*(mi.Float(float(c)) for c in r_world))
+    spec = mi.Color3f(pref.lookup(r, r_eq)) * spec_w
     diff = diff_w * mi.Color3f(E_n)
     return np.array(spec + diff, dtype=np.float64).reshape(3)
 
@@ -320,6 +325,7 @@ def split_sum_map(mode: str = "quick", env: Env = "sun", material: str = "metal"
                    dtype=np.float64).reshape(3)
     err = np.zeros((len(roughness), len(angles)))
     se, own, level = np.zeros_like(err), np.zeros_like(err), np.zeros_like(err)
+    level_se = np.zeros_like(err)
     y_ss, y_ref = np.zeros_like(err), np.zeros_like(err)
     for i, r in enumerate(roughness):
         ref, ref_se = reference_radiance(radiance, n, t, angles, r, base_color, metallic,
@@ -330,21 +336,35 @@ def split_sum_map(mode: str = "quick", env: Env = "sun", material: str = "metal"
             r_w = 2.0 * float(np.dot(v, n)) * n - v           # reflect(v, n), as deferred
             val = split_sum_value(radiance, math.cos(ar), r, base_color, metallic, pref, E_n,
                                   r_w)
-            exact = split_sum_value(radiance, math.cos(ar), r, base_color, metallic, pref, E_n,
-                                    r_w, exact_samples=SS_EXACT_SAMPLES[mode])
+            exact, exact_se = split_sum_value(radiance, math.cos(ar), r, base_color, metallic,
+                                              pref, E_n, r_w,
+                                              exact_samples=SS_EXACT_SAMPLES[mode])
             y_ss[i, j], y_ref[i, j] = _lum_np(val), _lum_np(ref[j])
             den = max(y_ref[i, j], LUM_MIN)
             err[i, j] = y_ss[i, j] / den - 1.0
             se[i, j] = ref_se[j] / den
             own[i, j] = _lum_np(exact) / den - 1.0
             level[i, j] = (y_ss[i, j] - _lum_np(exact)) / den
+            level_se[i, j] = exact_se / den
     return {"name": "split-sum error, %s, %s" % (_env_name(env), material), "kind": "split_sum",
             "env": _env_name(env), "material": material, "roughness": list(roughness),
             "angles": list(angles), "error": err, "se": se, "split_sum": y_ss,
-            "own_error": own, "level_error": level, "exact_samples": SS_EXACT_SAMPLES[mode],
+            "own_error": own, "level_error": level, "level_se": level_se, "exact_samples": SS_EXACT_SAMPLES[mode],
             "reference": y_ref, "samples": samples, "prefilter_res": res,
             "prefilter_samples": pf_samples, "irradiance_res": SS_IRRADIANCE_RES[mode],
             "plane_tangent": t.tolist()}
+
+
+def level_verdicts(m: dict):
+    """Per cell of a split-sum map: (the levels' error within a tenth of the
+    own, whether that can be decided: |own| and |own| / 10 both more than
+    UNRESOLVED_SE standard errors of what measures them, the reference's
+    and the exact prefilter's)."""
+    own, level = np.abs(m["own_error"]), np.abs(m["level_error"])
+    se_own = m["se"] + m.get("level_se", 0.0)
+    se_level = m.get("level_se", np.zeros_like(level))
+    decidable = (own > UNRESOLVED_SE * se_own) & (0.1 * own > UNRESOLVED_SE * se_level)
+    return level <= 0.1 * own, decidable
 
 
 def _env_name(env):
@@ -490,43 +510,75 @@ def cap_directions(center: np.ndarray, count: int, cap_deg: float) -> np.ndarray
 
 
 def prefiltered_reference(radiance, dirs: np.ndarray, roughness: float, samples: int,
-                          seed=SEED) -> np.ndarray:
+                          seed=SEED, with_se: bool = False):
     """Karis' prefiltered integral at n = v = r, straight from the
     environment (no cube map, no mip chain):
-    Σ L(l_i) max(n.l_i, 0) / Σ max(n.l_i, 0), h_i ~ D(h)(n.h) (the
-    visible-normal sampler at v = n), l_i = reflect(n, h_i), over
-    Hammersley points rotated per direction (Cranley-Patterson, PCG32
-    shifts).  RGB (3, D)."""
+    P = ∫ L(l) g(l) dl / ∫ g(l) dl, g = D(h) max(n.l, 0) / 4 (D(h)/4 the
+    density of l = reflect(n, h), h ~ D(h)(n.h), the visible-normal
+    sampler at v = n).  Denominator: Σ max(n.l_i, 0) over the GGX samples
+    (Hammersley, rotated per direction: Cranley-Patterson, PCG32 shifts).
+    Numerator: those samples and, when ``radiance`` carries its Mitsuba
+    ``emitter`` (:func:`environment`), as many of the envmap's own
+    importance samples (``sample_direction`` / ``pdf_direction``),
+    combined by the power heuristic (Veach 1997, Sec. 9.2): a small bright
+    sun seen through the GGX tails, which one GGX sample in thousands
+    reaches, is sampled directly.  RGB (3, D); with ``with_se`` also the
+    luminance's standard error (D,) (iid estimate: an upper bound for the
+    stratified points)."""
     import drjit as dr
     import mitsuba as mi
-    from shading.realtime.ibl import cubemap
-    from shading.models.microfacet import sample_vndf_ggx
+    from shading.estimators import mis_weight_power
+    from shading.models.microfacet import pdf_vndf_reflect_ggx, sample_vndf_ggx
     from shading.models.pbr import alpha_from_roughness
+    from shading.warp import hammersley
     alpha = float(alpha_from_roughness(roughness))
     D = dirs.shape[1]
-    from shading.warp import hammersley
+    emitter = getattr(radiance, "emitter", None)
     u = hammersley(samples)
     uh1, uh2 = mi.Float(u[0]), mi.Float(u[1])
     rot = mi.PCG32(D, initstate=mi.UInt64(seed), initseq=dr.arange(mi.UInt64, D))
     sx, sy = rot.next_float32(), rot.next_float32()
     nrm = mi.Array3f(*(mi.Float(c) for c in dirs))
-    out = []
+    up = mi.Vector3f(0, 0, 1)
+    out, ses = [], []
     for dd, i in _lane_chunks(D, samples):
         # in bounds: dd < D (sx, sy, nrm) and i < samples (uh1, uh2), by _lane_chunks
         x = dr.gather(mi.Float, uh1, i) + dr.gather(mi.Float, sx, dd)
         y = dr.gather(mi.Float, uh2, i) + dr.gather(mi.Float, sy, dd)   # in bounds: as above
         uu = mi.Point2f(x - dr.floor(x), y - dr.floor(y))
-        m = sample_vndf_ggx(mi.Vector3f(0, 0, 1), alpha, alpha, uu)
-        l_loc = 2.0 * m.z * m - mi.Vector3f(0, 0, 1)
+        m = sample_vndf_ggx(up, alpha, alpha, uu)
+        l_loc = 2.0 * m.z * m - up
         n_w = mi.Vector3f(dr.gather(mi.Array3f, nrm, dd))        # in bounds: dd < D
         fr = mi.Frame3f(n_w)
         l_w = dr.normalize(fr.to_world(l_loc))
         wgt = dr.maximum(l_loc.z, 0.0)
-        L = mi.Array3f(radiance(l_w)) * wgt
-        num = np.array(dr.block_sum(L, samples), dtype=np.float64)
-        den = np.array(dr.block_sum(wgt, samples), dtype=np.float64)
-        out.append(num / np.maximum(den, 1e-30))
-    return np.concatenate(out, axis=1)
+        val = mi.Array3f(radiance(l_w)) * wgt
+        if emitter is not None:
+            it = dr.zeros(mi.Interaction3f, dr.width(i))
+            ds = dr.zeros(mi.DirectionSample3f, dr.width(i))
+            ds.d = l_w
+            p_b = pdf_vndf_reflect_ggx(up, l_loc, alpha, alpha)
+            val *= mis_weight_power(p_b, emitter.pdf_direction(it, ds))
+            rng = mi.PCG32(dr.width(i), initstate=mi.UInt64(seed) + 1,
+                           initseq=mi.UInt64(dd) * mi.UInt64(samples) + mi.UInt64(i))
+            ds_e, _ = emitter.sample_direction(it, mi.Point2f(rng.next_float32(),
+                                                              rng.next_float32()))
+            e_loc = fr.to_local(ds_e.d)
+            p_e_b = pdf_vndf_reflect_ggx(up, e_loc, alpha, alpha)
+            g = p_e_b * dr.maximum(e_loc.z, 0.0)
+            val += dr.select(ds_e.pdf > 0, mi.Array3f(radiance(ds_e.d)) * g
+                             * mis_weight_power(ds_e.pdf, p_e_b) / dr.maximum(ds_e.pdf, PDF_MIN),
+                             0.0)
+        lum = 0.212671 * val.x + 0.715160 * val.y + 0.072169 * val.z
+        num = np.array(dr.block_sum(val, samples), dtype=np.float64)
+        den = np.maximum(np.array(dr.block_sum(wgt, samples), dtype=np.float64), 1e-30)
+        s1 = np.array(dr.block_sum(lum, samples), dtype=np.float64)
+        s2 = np.array(dr.block_sum(lum * lum, samples), dtype=np.float64)
+        out.append(num / den)
+        var = np.maximum(s2 / samples - (s1 / samples) ** 2, 0.0)
+        ses.append(np.sqrt(var / samples) * samples / den)
+    P = np.concatenate(out, axis=1)
+    return (P, np.concatenate(ses)) if with_se else P
 
 
 def _rel_rms(y, y_ref):
@@ -539,7 +591,7 @@ def prefilter_res_map(mode: str = "quick", env: Env = "sun", resolutions=None,
     over lookup directions r on a cap of PF_CAP_DEG around the sun, per
     (roughness, prefilter_res), against :func:`prefiltered_reference`.
     Lookups between the map's levels (shading.realtime.ibl.cubemap.
-    level_roughness) include the interpolation between them."""
+    level_alphas) include the interpolation between them."""
     import mitsuba as mi
     from shading.realtime.ibl import cubemap
     radiance = environment(env)
@@ -748,13 +800,17 @@ def report_section(maps: dict, out_dir: str) -> str:
                      s["unresolved_0.05"], s["unresolved_0.2"]))
         if "level_error" in m:
             own, level = m["own_error"], m["level_error"]
-            ok = np.abs(level) <= 0.1 * np.abs(own)
+            ok, decidable = level_verdicts(m)
             L.append("The error split in two: the split sum's own (its prefiltered radiance "
-                     "computed exactly at each cell's roughness and direction, %d samples) and "
-                     "the levels' (the map's value minus that exact one, over the "
-                     "reference). Levels' error within a tenth of the own in %d of %d cells; "
-                     "median |levels'| %.1f %%, largest %.1f %%. Cells: own / levels'.\n"
+                     "computed exactly at each cell's roughness and direction, %d samples, "
+                     "GGX and envmap samples by MIS) and the levels' (the map's value minus "
+                     "that exact one, over the reference). Levels' error within a tenth of "
+                     "the own in %d of %d cells; %d cells cannot be decided (the own error or "
+                     "a tenth of it within %g standard errors of the measurement: %d of "
+                     "them meet it as measured); median |levels'| %.2f %%, largest %.2f %%. "
+                     "Cells: own / levels'.\n"
                      % (m.get("exact_samples", 0), int(ok.sum()), ok.size,
+                        int((~decidable).sum()), UNRESOLVED_SE, int((ok & ~decidable).sum()),
                         100 * float(np.median(np.abs(level))),
                         100 * float(np.abs(level).max())))
             L += markdown_table("roughness \\ angle", ["%g°" % a for a in m["angles"]], [

@@ -80,6 +80,12 @@ def run_math(m):
     rough = m.Float(np.resize(np.array(SCALARS, np.float32), n_d))
     report("cubemap.PrefilteredMap.lookup", pf.lookup(d, rough))
     report("cubemap.PrefilteredMap.lookup(nan roughness)", pf.lookup(m.Array3f(0, 0, 1), NAN))
+    # the environment sampler of a bright excess: its density at hostile
+    # directions, its samples from hostile uniforms
+    sun = lambda w: sky(w) + m.Array3f(dr.select(w.z > 0.95, 50.0, 0.0))
+    es = cubemap.EnvSampler(cubemap.CubeMap.from_radiance(sun, 8, like=m).texels, m)
+    report("cubemap.EnvSampler.pdf", es.pdf(d))
+    report("cubemap.EnvSampler.sample", *es.sample(rough, rough, rough))
 
     # ---------------- spherical harmonics -----------------------------------------
     coeffs = sh.sh_irradiance_coeffs(sh.sh_project(sky, 2, like=m))

@@ -769,6 +769,7 @@ class EnvSampler:
         j = dr.gather(m.UInt32, self._table, e)            # in bounds: e < ENV_TABLE_SIZE
         face, rem = j // (r * r), j % (r * r)
         row, col = rem // r, rem % r
+        v, w = (bounds.clamp(bounds.finite(x), 0.0, 1.0) for x in (v, w))   # NaN: the corner
         s = 2.0 * (m.Float(col) + v) / r - 1.0
         t = 2.0 * (m.Float(row) + w) / r - 1.0
         g = [dr.gather(m.Float, a, face) for a in _face_axes(m)]  # in bounds: face < 6

@@ -399,16 +399,31 @@ def pad_texels(texels, r: int, module):
     """Dr.Jit Array3f of a level's 6 r^2 texels (texel order) -> its
     6 (r + 2)^2 padded texels (the border of :func:`_pad_taps`);
     differentiable in the texels."""
-    idx, wts = _pad_taps(int(r))
     m = module
-    out = dr.zeros(m.Array3f, idx.shape[0])
-    for k in range(idx.shape[1]):
-        if not np.any(wts[:, k]):
-            continue
+    taps = _pad_taps_dr(int(r), m)
+    out = dr.zeros(m.Array3f, dr.width(taps[0][0]))
+    for idx, w in taps:
         # in bounds: the taps index the level's 6 r^2 texels
-        out += dr.gather(m.Array3f, texels, m.UInt32(idx[:, k].astype(np.uint32))) \
-            * m.Float(wts[:, k].astype(np.float32))
+        out += dr.gather(m.Array3f, texels, idx) * w
     return out
+
+
+_PAD_TAPS_DR = {}
+
+
+def _pad_taps_dr(r: int, m):
+    """:func:`_pad_taps` as Dr.Jit arrays of module ``m`` (the taps with any
+    weight), made once: the same buffers at every call, so the kernels of
+    a gradient step that read them (and their adjoints' accumulation) hit
+    Dr.Jit's kernel cache from one step to the next."""
+    key = (r, m)
+    if key not in _PAD_TAPS_DR:
+        idx, wts = _pad_taps(r)
+        taps = [(m.UInt32(idx[:, k].astype(np.uint32)), m.Float(wts[:, k].astype(np.float32)))
+                for k in range(idx.shape[1]) if np.any(wts[:, k])]
+        dr.eval(taps)
+        _PAD_TAPS_DR[key] = taps
+    return _PAD_TAPS_DR[key]
 
 
 def _pad_level(texels, module):
@@ -579,8 +594,54 @@ def irradiance_attached(emap, radiance, like=None):
     n, ss = emap.params["n"], emap.params["supersample"]
     omega, w = sphere_quadrature(n, m)
     L = cell_mean_radiance_dr(radiance, n, ss, m)
-    dE = _irradiance_texels(m, L * m.Float(np.asarray(w, dtype=np.float32)), omega, emap.res)
-    return emap.attached([_texels_dr(emap.texels, m) + dE - dr.detach(dE)])
+    weighted = L * m.Float(np.asarray(w, dtype=np.float32))
+    if not dr.grad_enabled(weighted):
+        return emap
+    return emap.attached([dr.custom(_IrradianceOp, weighted, emap, omega)])
+
+
+class _IrradianceOp(dr.CustomOp):
+    """The irradiance texels as a function of the quadrature's weighted
+    radiance (linear: E_t = Σ_q W_q max(n_t.omega_q, 0)), with their own
+    derivatives: forward, the quadrature of the tangent; backward, only the
+    texels whose adjoint is non-zero, each node's adjoint Σ_t dE_t
+    max(n_t.omega_q, 0) summed per node (block sums, no scatters; AD of the
+    quadrature cost 2.1-2.4x the precompute)."""
+
+    def eval(self, weighted, emap, omega):
+        self.emap, self.omega = emap, omega
+        self.count = dr.width(weighted)
+        return _texels_dr(emap.texels, emap.module)
+
+    def forward(self):
+        e = self.emap
+        self.set_grad_out(_irradiance_texels(e.module, dr.detach(self.grad_in("weighted")),
+                                             self.omega, e.res))
+
+    def backward(self):
+        e, m = self.emap, self.emap.module
+        g = np.array(self.grad_out(), dtype=np.float32)          # (3, T)
+        ids = np.nonzero(np.abs(g).sum(axis=0) > 0)[0]
+        Q = self.count
+        out = dr.zeros(m.Array3f, Q)
+        if ids.size:
+            normals = texel_directions_np(e.res).reshape(-1, 3)[ids]
+            nrm = m.Array3f(*(m.Float(c) for c in normals.T.astype(np.float32)))
+            gt = m.Array3f(*(m.Float(c) for c in g[:, ids]))
+            T = ids.size
+            per_chunk = max(IRRADIANCE_CHUNK // T, 1)
+            for a in range(0, Q, per_chunk):
+                count = min(Q, a + per_chunk) - a
+                idx = dr.arange(m.UInt32, count * T)
+                q, t = idx // T + a, idx % T
+                n_t = dr.gather(m.Array3f, nrm, t)                    # in bounds: t < T
+                # in bounds: q < Q (the chunk stops at Q)
+                cos = dr.maximum(dr.dot(n_t, dr.gather(m.Array3f, self.omega, q)), 0.0)
+                val = dr.gather(m.Array3f, gt, t) * cos               # in bounds: t < T
+                dr.eval(val)
+                # in bounds: a + count <= Q
+                dr.scatter(out, dr.block_sum(val, T), dr.arange(m.UInt32, count) + a)
+        self.set_grad_in("weighted", out)
 
 
 def _texels_dr(texels, m):
@@ -818,14 +879,10 @@ def _face_majors(m):
     return _FACE_AXES[key]
 
 
-def _prefilter_chunks(m, texels, params, sampler, only=None):
-    """The texels of :func:`prefilter_map`'s levels from the source cube's
-    ``texels`` (Array3f in texel order; split by ``sampler``), in chunks:
-    yields (level k, numpy texel indices, Array3f values), differentiable
-    in the texels.  ``only``: per level the numpy indices to compute (None:
-    every texel); a texel's samples are seeded by its own index, so any
-    subset gives the values the whole level has there."""
-    res, samples, lod_bias = params["res"], params["samples"], params["lod_bias"]
+def _source_stacks(m, texels, params, sampler):
+    """(remainder's mip stack, excess's stack or None) of the source cube's
+    ``texels`` (Array3f in texel order), as :func:`prefilter_map` reads
+    them; differentiable in the texels."""
     src_res = params["source_res"]
     remainder, excess = sampler.split(texels)
     mips = mip_chain_dr(remainder, src_res, m) if params["fis"] else [remainder]
@@ -833,6 +890,52 @@ def _prefilter_chunks(m, texels, params, sampler, only=None):
                          _mip_resolutions(src_res, len(mips))], m).attached(mips)
     bright = None if sampler.empty else \
         _CubeStack([np.zeros((6, src_res, src_res, 3))], m).attached([excess])
+    return source, bright
+
+
+def _source_stacks_transposed(g_source, g_bright, params, sampler, n_mips):
+    """The adjoint of :func:`_source_stacks`: numpy adjoints of the two
+    stacks' flat data (None for a missing excess) -> numpy (6 r^2, 3)
+    adjoint of the source texels (through the border taps, the box mips
+    and the split, each transposed in numpy)."""
+    src_res = params["source_res"]
+
+    def unpad(g_flat, r, offset):
+        idx, wts = _pad_taps(int(r))
+        g = np.asarray(g_flat[offset:offset + idx.shape[0] * 3], dtype=np.float64).reshape(-1, 3)
+        out = np.zeros((6 * r * r, 3))
+        for k in range(idx.shape[1]):
+            np.add.at(out, idx[:, k], wts[:, k, None] * g)
+        return out
+    resolutions = _mip_resolutions(src_res, n_mips)
+    offsets, off = [], 0
+    for r in resolutions:
+        offsets.append(off)
+        off += 6 * (r + 2) ** 2 * 3
+    g = unpad(g_source, resolutions[-1], offsets[-1])
+    for j in range(n_mips - 2, -1, -1):             # a parent's adjoint to its 4 children
+        r = resolutions[j]
+        h = r // 2
+        up = np.repeat(np.repeat(g.reshape(6, h, h, 3), 2, axis=1), 2, axis=2) * 0.25
+        g = unpad(g_source, r, offsets[j]) + up.reshape(-1, 3)
+    keep = sampler.keep.reshape(-1, 1)
+    g = g * keep
+    if g_bright is not None:
+        g = g + unpad(g_bright, src_res, 0) * (1.0 - keep)
+    return g
+
+
+def _prefilter_chunks(m, texels, params, sampler, only=None, stacks=None):
+    """The texels of :func:`prefilter_map`'s levels from the source cube's
+    ``texels`` (Array3f in texel order; split by ``sampler``), in chunks:
+    yields (level k, numpy texel indices, Array3f values), differentiable
+    in the texels.  ``only``: per level the numpy indices to compute (None:
+    every texel); a texel's samples are seeded by its own index, so any
+    subset gives the values the whole level has there.  ``stacks``: the
+    (source, bright) stacks to read instead of those of the texels."""
+    res, samples, lod_bias = params["res"], params["samples"], params["lod_bias"]
+    src_res = params["source_res"]
+    source, bright = stacks or _source_stacks(m, texels, params, sampler)
     omega_p = 4.0 * math.pi / (6.0 * src_res ** 2)
     for k, alpha in enumerate(level_alphas(params["levels"], res)):
         r_k = level_resolution(res, alpha)
@@ -899,23 +1002,43 @@ class _PrefilterOp(dr.CustomOp):
         self.set_grad_out(_prefilter_levels(pm.module, d_texels, pm.params, pm.sampler))
 
     def backward(self):
-        pm, m = self.pm, self.pm.module
+        pm, m, p = self.pm, self.pm.module, self.pm.params
         grads = self.grad_out()
         only = []
         for g in grads:
             a = np.abs(np.array(g, dtype=np.float32)).sum(axis=0)
             only.append(np.nonzero(a > 0)[0])
-        src = m.Array3f(self.texels)
-        dr.enable_grad(src)
+        # AD from the filtered samples to the stacks' flat data only; the
+        # border taps, mips and split are transposed in numpy (AD through
+        # them made accumulation kernels that missed Dr.Jit's kernel cache at
+        # every step: 2 s of compilation a backward pass)
+        with dr.suspend_grad():
+            source, bright = _source_stacks(m, self.texels, p, pm.sampler)
+        leaves = [m.Float(source.data)] + ([m.Float(bright.data)] if bright is not None else [])
+        import copy
+        source, bright = copy.copy(source), copy.copy(bright)
+        source.data = leaves[0]
+        if bright is not None:
+            bright.data = leaves[1]
+        g_mirror = np.zeros((dr.width(self.texels), 3))
         with dr.resume_grad():
+            for leaf in leaves:
+                dr.enable_grad(leaf)
             loss = m.Float(0.0)
-            for k, ids, part in _prefilter_chunks(m, src, pm.params, pm.sampler, only):
+            for k, ids, part in _prefilter_chunks(m, self.texels, p, pm.sampler, only,
+                                                  stacks=(source, bright)):
                 # in bounds: ids are texels of level k (from its adjoint's length)
                 g = dr.gather(m.Array3f, dr.detach(grads[k]), m.UInt32(ids.astype(np.uint32)))
+                if k == 0 and p["source_res"] == p["res"]:
+                    np.add.at(g_mirror, ids, np.array(g, dtype=np.float64).T)   # the source itself
+                    continue
                 loss += dr.sum(dr.dot(part, g))
-            # one traversal: the source's split, mips and borders are shared
-            dr.backward_from(loss)
-        self.set_grad_in("texels", dr.grad(src))
+            dr.backward_from(loss, flags=dr.ADFlag.Default | dr.ADFlag.AllowNoGrad)
+        g_leaves = [np.array(dr.grad(leaf), dtype=np.float64) for leaf in leaves]
+        g = _source_stacks_transposed(g_leaves[0], g_leaves[1] if bright is not None else None,
+                                      p, pm.sampler, len(source.res)) + g_mirror
+        self.set_grad_in("texels", m.Array3f(*(m.Float(g[:, c].astype(np.float32))
+                                                for c in range(3))))
 
 
 def prefilter_attached(pm, radiance, like=None):

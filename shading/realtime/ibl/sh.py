@@ -266,6 +266,7 @@ def cell_mean_radiance_dr(radiance, n: int, supersample: int = SUPERSAMPLE, like
     s = int(supersample)
     dirs = _cell_directions(n, s)
     L = m.Array3f(radiance(m.Array3f(*(m.Float(c) for c in dirs))))
+    dr.eval(L)          # once: block_sum would evaluate each channel's radiance anew
     return dr.block_sum(L, s * s) * (1.0 / (s * s))
 
 

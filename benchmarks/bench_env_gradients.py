@@ -15,6 +15,7 @@ only); the last column is the gradient path itself, (backward - that) /
 precompute.
 
     .venv/bin/python benchmarks/bench_env_gradients.py [--rounds 4] [--res 64]
+        [--prefilter-res 128]
 """
 from __future__ import annotations
 
@@ -46,12 +47,13 @@ def environment(seed: int = 3) -> np.ndarray:
     return env
 
 
-def scene(method: str, res: int, env: np.ndarray):
+def scene(method: str, res: int, env: np.ndarray, prefilter_res: int = 128):
     diffuse, specular = {"sh": ("sh", "none"), "irradiance_map": ("irradiance_map", "none"),
                          "split_sum": ("none", "split_sum"), "none": ("none", "none")}[method]
     return mi.load_dict({
         "type": "scene",
-        "integrator": {"type": "deferred", "ibl_diffuse": diffuse, "ibl_specular": specular},
+        "integrator": {"type": "deferred", "ibl_diffuse": diffuse, "ibl_specular": specular,
+                       "prefilter_res": prefilter_res},
         "sensor": {"type": "perspective", "fov": 40,
                    "to_world": mi.ScalarTransform4f().look_at([0, 0, 4], [0, 0, 0], [0, 1, 0]),
                    "film": {"type": "hdrfilm", "width": res, "height": res,
@@ -61,7 +63,7 @@ def scene(method: str, res: int, env: np.ndarray):
         "env": {"type": "envmap", "bitmap": mi.Bitmap(env)}})
 
 
-def precompute(method: str, sc) -> None:
+def precompute(method: str, sc, prefilter_res: int = 128) -> None:
     """The primal precompute deferred runs for a new environment."""
     from plugins.integrators.deferred import environment_radiance
     from shading.realtime.ibl import cubemap, sh
@@ -73,7 +75,7 @@ def precompute(method: str, sc) -> None:
     elif method == "irradiance_map":
         cubemap.irradiance_map(rad, 32, like=mi.Float)
     else:
-        cubemap.prefilter_map(rad, res=128, samples=64, like=mi.Float)
+        cubemap.prefilter_map(rad, res=prefilter_res, samples=64, like=mi.Float)
     dr.sync_thread()
 
 
@@ -104,17 +106,18 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rounds", type=int, default=4)
     ap.add_argument("--res", type=int, default=64)
+    ap.add_argument("--prefilter-res", type=int, default=128, help="deferred's prefilter_res")
     args = ap.parse_args(argv)
     env = environment()
     print("%-15s %12s %12s %8s %16s %20s" % ("method", "precompute", "backward", "ratio",
                                              "backward compile", "(backward - frame's)"))
     frame = None
     for method in ("none", "sh", "irradiance_map", "split_sum"):
-        sc = scene(method, args.res, env)
+        sc = scene(method, args.res, env, args.prefilter_res)
         params = mi.traverse(sc)
         pre, bwd, comp = [], [], []
         for r in range(args.rounds + 1):
-            p, _ = timed(lambda: precompute(method, sc))
+            p, _ = timed(lambda: precompute(method, sc, args.prefilter_res))
             b, c = timed(lambda: backward(sc, params, args.res, r))
             if r:                                   # round 0 compiles
                 pre.append(p)

@@ -138,3 +138,22 @@ def test_a_primal_render_attaches_nothing():
     assert not environment.needs_gradients(scene.environment())
     b = np.array(mi.render(scene, spp=1, seed=SEED))
     assert np.array_equal(a, b)
+
+
+def test_bench_env_gradients_prints_finite_ratios():
+    """benchmarks/bench_env_gradients.py runs and prints one finite ratio a
+    method (its figures are for the note, not bounded here: timings)."""
+    import os
+    import re
+    import subprocess
+    import sys
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    out = subprocess.run([sys.executable, os.path.join(root, "benchmarks", "bench_env_gradients.py"),
+                          "--rounds", "1", "--res", "8", "--prefilter-res", "8"],
+                         capture_output=True, text=True, timeout=300, cwd=root)
+    assert out.returncode == 0, out.stderr[-2000:]
+    rows = [l.split() for l in out.stdout.splitlines()
+            if re.match(r"(sh|irradiance_map|split_sum)\s", l)]
+    assert [r[0] for r in rows] == ["sh", "irradiance_map", "split_sum"], out.stdout
+    for r in rows:
+        assert np.isfinite(float(r[5])) and float(r[5]) > 0, r

@@ -37,19 +37,25 @@ c. :func:`prefilter_res_map`: prefiltered-map error (shading.realtime.ibl.cubema
 
 Relative errors are in Rec. 709 luminance (shading.models.pbr.luminance).
 
-Measured at 'full' (2 cores, llvm_ad_rgb, 29 s for all maps; reference
+Measured at 'full' (2 cores, llvm_ad_rgb; reference
 standard error <= 0.5 % in every split-sum cell).  Split sum, white metal,
 with the former 6 levels linear in roughness: |error| > 20 % in 92 of 132
 cells under the sun, 90 under the sky; up to +1262 % (sun) at roughness
 0.05, 40 degrees, where the lookup read 1/4 of the roughness-0.2 level
-that holds the blurred sun 10 degrees away.  With the levels of
-shading.realtime.ibl.cubemap (10, dense at low roughness, rough levels
-with more samples and a per-texel rotation of their set; measured at
-'quick', 63 cells under the sun): the largest |error| 12.6 -> 0.91, the
-levels' share (map minus the exact prefilter at the cell's roughness)
-median 14 % -> 2.3 %, largest 1261 % -> 27 %, within a tenth of the split
-sum's own error in 30 of 63 cells (16 before); what remains is at
-roughness 0.05-0.1 next to the sun's edge.
+that holds the blurred sun 10 degrees away.  The levels' share of the
+error (map minus the exact prefilter at the cell's roughness and
+direction; now by GGX and envmap samples with MIS, 2^20 a cell, before
+by GGX samples alone, 2^16, 2-3 % noisy near the sun), levels' error
+within a tenth of the split sum's own: with 10 levels on Filament's
+quadratic mapping and GGX samples alone, 66 / 37 of 132 cells (sun / sky, metal; median 1.8 % / 5.5 %, largest 28 % /
+50 %); with the levels of shading.realtime.ibl.cubemap (the mirror and 21
+levels at a constant alpha ratio, each at its own resolution, the bright
+excess found by environment samples) 110 / 82 (median 0.31 % / 0.84 %,
+largest 6.2 % / 16 %); dielectric 113 -> 129 (sun) and 50 -> 103 (sky).
+What remains is sampling noise of the narrow levels within ~15 degrees
+of a sun, the source cube's resampling (+1 % in the GGX tails at 128^2)
+and bilinear reads of the tails; cells whose own error is below the
+measurement's noise cannot be decided (10 of 132, sun metal).
 White dielectric: > 5 % in 52 (sun) / 55 (sky) cells, from 30-50 degrees
 on at roughness <= 0.5 to 80-85 degrees at 0.8-1; > 20 % in 24 / 32
 cells, mostly at 75-89 degrees.  SH order 2 rings to -1.8 % of the

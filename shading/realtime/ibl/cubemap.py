@@ -49,6 +49,7 @@ import drjit as dr
 import numpy as np
 
 from ... import bounds
+from ...estimators import mis_weight_power
 from ...models import microfacet, pbr
 from ...frame import basis_from_normal, to_world
 from .sh import (SUPERSAMPLE, _module, cell_mean_radiance, cell_mean_radiance_dr,
@@ -166,14 +167,19 @@ def level_alphas(levels: int, res: int) -> np.ndarray:
     levels = int(levels)
     if levels < 2:
         return np.full(max(levels, 1), float(microfacet.ALPHA_MIN))
-    a1 = min(ALPHA_TEXELS * 2.0 / int(res), 1.0)
-    return np.concatenate([[float(microfacet.ALPHA_MIN)], np.geomspace(a1, 1.0, levels - 1)])
+    return np.concatenate([[float(microfacet.ALPHA_MIN)],
+                           np.geomspace(_alpha_1(res), 1.0, levels - 1)])
+
+
+def _alpha_1(res: int) -> float:
+    """The narrowest filtered level's alpha: ALPHA_TEXELS x 2 / res, at most 1."""
+    return min(ALPHA_TEXELS * 2.0 / int(res), 1.0)
 
 
 def default_levels(res: int) -> int:
     """Levels at LEVEL_ALPHA_RATIO from alpha_1 to 1 (21 at res 128, 15 at
     32, 11 at 8), plus the mirror."""
-    a1 = min(ALPHA_TEXELS * 2.0 / int(res), 1.0)
+    a1 = _alpha_1(res)
     return 2 + max(int(math.ceil(math.log(1.0 / a1) / math.log(LEVEL_ALPHA_RATIO) - 1e-9)), 0)
 
 
@@ -182,7 +188,7 @@ def level_of_alpha(alpha, alphas):
     level 1 linear in alpha^2 (a lobe below a texel: the level differs from
     the mirror by its tails, which scale as alpha^2), above it linear in
     log alpha (the levels' self-similar spacing, LEVEL_ALPHA_RATIO).
-    Works on Dr.Jit floats and numbers; ``alphas``: level_alphas."""
+    ``alpha``: Dr.Jit Float; ``alphas``: level_alphas."""
     n = len(alphas)
     if n < 2:
         return 0.0 * alpha
@@ -192,8 +198,7 @@ def level_of_alpha(alpha, alphas):
         return low
     q = math.log(float(alphas[2]) / a1)
     high = 1.0 + dr.log(dr.maximum(alpha, a1) / a1) / q
-    return dr.select(alpha <= a1, low, high) if not isinstance(alpha, (int, float)) \
-        else (low if alpha <= a1 else 1.0 + math.log(alpha / a1) / q)
+    return dr.select(alpha <= a1, low, high)
 
 
 def level_resolution(res: int, alpha: float) -> int:
@@ -793,7 +798,7 @@ class EnvSampler:
         m = self.module = module
         t = np.nan_to_num(np.asarray(texels, dtype=np.float64), nan=0.0, posinf=0.0, neginf=0.0)
         self.res = r = t.shape[1]
-        lum = np.maximum(0.212671 * t[..., 0] + 0.715160 * t[..., 1] + 0.072169 * t[..., 2], 0.0)
+        lum = np.maximum(t @ np.array(pbr.LUMINANCE_RGB), 0.0)
         omega = texel_solid_angles_np(r)
         tau = float(excess_mean) * float((lum * omega).sum() / (4.0 * math.pi))
         keep = np.where(lum > tau, tau / np.maximum(lum, 1e-300), 1.0) if tau > 0 \
@@ -1090,14 +1095,6 @@ def _uniforms(key, level, salt, count):
     return out[:count]
 
 
-def _mis_power(n_a, p_a, n_b, p_b):
-    """Power-heuristic weight of strategy a (n_a samples of density p_a)
-    against b: (n_a p_a)^2 / ((n_a p_a)^2 + (n_b p_b)^2) (Veach 1997,
-    Eq. 9.13, beta = 2); 0 where both densities vanish."""
-    a, b = dr.square(n_a * p_a), dr.square(n_b * p_b)
-    return dr.select(a > 0, a / dr.maximum(a + b, 1e-38), 0.0)
-
-
 def _prefilter_texels(m, normals, alpha, samples, u1, u2, source, lod_bias, omega_p, tid,
                       level=0, rotate=False, bright=None, sampler=None, n_env=0):
     """The GGX samples' sums over one chunk of prefilter_map's texels:
@@ -1141,7 +1138,7 @@ def _prefilter_texels(m, normals, alpha, samples, u1, u2, source, lod_bias, omeg
     L = dr.lerp(source.lookup(l, l0), source.lookup(l, dr.minimum(l0 + 1, n_mips - 1)), lt)
     wgt = dr.maximum(l_local.z, 0.0)
     if bright is not None:
-        w_b = _mis_power(samples, pdf, n_env, sampler.pdf(dr.normalize(l))) if n_env else 1.0
+        w_b = mis_weight_power(samples * pdf, n_env * sampler.pdf(dr.normalize(l))) if n_env else 1.0
         L = L + bright.lookup(l, dr.zeros(m.UInt32, dr.width(l))) * w_b
     val = L * wgt
     dr.eval(val, wgt)       # once: block_sum would evaluate each channel's samples anew
@@ -1167,7 +1164,7 @@ def _prefilter_env_texels(m, normals, alpha, n_lobe, n_env, sampler, bright, tid
     l_local = m.Array3f(dr.dot(l, s), dr.dot(l, t), dr.dot(l, n))
     up = m.Array3f(0.0, 0.0, 1.0)
     p_b = microfacet.pdf_vndf_reflect_ggx(up, l_local, alpha, alpha)   # D(h) / 4
-    w = _mis_power(n_env, p_e, n_lobe, p_b) * p_b * dr.maximum(l_local.z, 0.0)
+    w = mis_weight_power(n_env * p_e, n_lobe * p_b) * p_b * dr.maximum(l_local.z, 0.0)
     L = bright.lookup(l, dr.zeros(m.UInt32, dr.width(l)))
     val = dr.select(p_e > 0, L * (w / dr.maximum(p_e, PDF_MIN)), 0.0)
     dr.eval(val)            # once: block_sum would evaluate each channel's samples anew

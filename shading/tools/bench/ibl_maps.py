@@ -535,7 +535,7 @@ def prefiltered_reference(radiance, dirs: np.ndarray, roughness: float, samples:
     import mitsuba as mi
     from shading.estimators import mis_weight_power
     from shading.models.microfacet import pdf_vndf_reflect_ggx, sample_vndf_ggx
-    from shading.models.pbr import alpha_from_roughness
+    from shading.models.pbr import LUMINANCE_RGB, alpha_from_roughness
     from shading.warp import hammersley
     alpha = float(alpha_from_roughness(roughness))
     D = dirs.shape[1]
@@ -575,7 +575,7 @@ def prefiltered_reference(radiance, dirs: np.ndarray, roughness: float, samples:
             val += dr.select(ds_e.pdf > 0, mi.Array3f(radiance(ds_e.d)) * g
                              * mis_weight_power(ds_e.pdf, p_e_b) / dr.maximum(ds_e.pdf, PDF_MIN),
                              0.0)
-        lum = 0.212671 * val.x + 0.715160 * val.y + 0.072169 * val.z
+        lum = dr.dot(val, mi.Array3f(*LUMINANCE_RGB))
         num = np.array(dr.block_sum(val, samples), dtype=np.float64)
         den = np.maximum(np.array(dr.block_sum(wgt, samples), dtype=np.float64), 1e-30)
         s1 = np.array(dr.block_sum(lum, samples), dtype=np.float64)

@@ -75,7 +75,7 @@ def run_math(m):
     cm = cubemap.CubeMap.from_radiance(sky, 4, like=m)
     report("cubemap.CubeMap.lookup", cm.lookup(d))
     report("cubemap.irradiance_map.lookup", cubemap.irradiance_map(sky, 4, n=4, like=m).lookup(d))
-    pf = cubemap.prefilter_map(sky, res=8, levels=3, samples=4, like=m)
+    pf = cubemap.prefilter_map(sky, res=8, levels=5, samples=4, like=m)
     n_d = dr.width(d)
     rough = m.Float(np.resize(np.array(SCALARS, np.float32), n_d))
     report("cubemap.PrefilteredMap.lookup", pf.lookup(d, rough))

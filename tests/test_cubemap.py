@@ -266,10 +266,10 @@ def prefilter_reference(roughness):
 
 def test_prefilter_constant_is_constant():
     c = (0.7, 0.2, 1.5)
-    p = cm.prefilter_map(lambda o: L.Array3f(*c) + 0 * o, 32, levels=6, samples=16, like=L)
-    alphas = cm.level_alphas(6, 32)
-    assert len(p.levels) == 6 and p.res == [cm.level_resolution(32, a) for a in alphas]
-    assert p.res == [32, 32, 32, 32, 16, 16]      # ceil(5 / alpha), at most 32, at least 16
+    p = cm.prefilter_map(lambda o: L.Array3f(*c) + 0 * o, 64, levels=6, samples=8, like=L)
+    alphas = cm.level_alphas(6, 64)
+    assert len(p.levels) == 6 and p.res == [cm.level_resolution(64, a) for a in alphas]
+    assert p.res == [64, 64, 64, 48, 48, 48]      # ceil(5 / alpha), at most 64, at least 48
     for lv in p.levels:
         assert np.abs(lv - np.array(c)).max() < 1e-5
     v = random_dirs(100)
@@ -286,7 +286,7 @@ def test_level_layout():
     assert a[0] == pytest.approx(1e-4) and a[1] == pytest.approx(0.8 / 128) and a[-1] == 1.0
     ratios = a[2:] / a[1:-1]
     assert np.allclose(ratios, ratios[0]) and 1.25 < ratios[0] <= cm.LEVEL_ALPHA_RATIO
-    assert [cm.level_resolution(128, x) for x in (1e-4, 0.02, 0.05, 0.2, 1.0)] == [128, 128, 100, 25, 16]
+    assert [cm.level_resolution(128, x) for x in (1e-4, 0.02, 0.05, 0.1, 1.0)] == [128, 128, 100, 50, 48]
 
 
 def test_prefilter_roughness_zero_is_the_mirror():
@@ -301,22 +301,46 @@ def test_prefilter_roughness_zero_is_the_mirror():
 
 
 def test_prefilter_interpolates_between_levels():
-    """A lookup reads the two levels around level_of_alpha: halfway in log
-    alpha between levels 1 and 2 at alpha = sqrt(alpha_1 alpha_2), halfway
-    in alpha^2 between the mirror and level 1 at alpha^2 = (alpha_0^2 +
-    alpha_1^2) / 2; at roughness 1 the last level."""
+    """Between the mirror and level 1 a lookup is linear in alpha^2
+    (halfway at alpha^2 = (alpha_0^2 + alpha_1^2) / 2); at roughness 1 the
+    last level."""
     p = cm.prefilter_map(smooth, 16, levels=4, samples=16, like=L)
     v = arr(random_dirs(200))
     a = p.alphas
     np.testing.assert_allclose(p.roughness[1:], np.sqrt(a[1:]))
-
-    def mid(k, alpha):
-        got = np.array(p.lookup(v, math.sqrt(alpha)))
-        ends = 0.5 * (np.array(p.level(k).lookup(v)) + np.array(p.level(k + 1).lookup(v)))
-        return np.abs(got - ends).max()
-    assert mid(1, math.sqrt(a[1] * a[2])) < 1e-5
-    assert mid(0, math.sqrt(0.5 * (a[0] ** 2 + a[1] ** 2))) < 1e-5
+    got = np.array(p.lookup(v, math.sqrt(math.sqrt(0.5 * (a[0] ** 2 + a[1] ** 2)))))
+    ends = 0.5 * (np.array(p.level(0).lookup(v)) + np.array(p.level(1).lookup(v)))
+    assert np.abs(got - ends).max() < 1e-5
     np.testing.assert_allclose(np.array(p.lookup(v, 1.0)), np.array(p.level(3).lookup(v)), atol=1e-6)
+
+
+def _constant_levels(values, res=8):
+    """A PrefilteredMap whose level k is the constant values[k] (grey)."""
+    return cm.PrefilteredMap([np.full((6, res, res, 3), float(c)) for c in values], L)
+
+
+def test_level_weights_reproduce_quadratics_and_lines():
+    """Catmull-Rom in the level index (log alpha above level 1) is exact
+    for a quadratic in the index between interior levels, and for a line
+    in the end segments (their missing outer level extrapolated
+    linearly); the weights sum to 1 (a constant stays constant)."""
+    n = 9
+    k = np.arange(n, dtype=float)
+    quad = 2.0 + 0.3 * (k - 3.0) + 0.05 * (k - 3.0) ** 2
+    line = 1.0 + 0.25 * k
+    pq, pl = _constant_levels(quad), _constant_levels(line)
+    alphas = pq.alphas
+    d = arr(random_dirs(4))
+    for x in np.linspace(1.0, n - 1.0, 41)[1:-1]:
+        alpha = alphas[1] * (alphas[2] / alphas[1]) ** (x - 1.0)
+        r = math.sqrt(alpha)
+        got_l = np.array(pl.lookup(d, r))
+        np.testing.assert_allclose(got_l, 1.0 + 0.25 * x, rtol=2e-5)
+        if 2.0 <= x <= n - 3.0:
+            want = 2.0 + 0.3 * (x - 3.0) + 0.05 * (x - 3.0) ** 2
+            np.testing.assert_allclose(np.array(pq.lookup(d, r)), want, rtol=2e-5)
+    w = cm.level_weights(L.Float(np.linspace(0, 1, 11)), L.Float(np.full(11, 4.0)), n)
+    np.testing.assert_allclose(sum(np.array(x) for x in w), 1.0, atol=1e-6)
 
 
 def _sun_tail_reference(theta, alpha, sigma, L_s, sky_L):

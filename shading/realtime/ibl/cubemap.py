@@ -77,11 +77,13 @@ N_IRRADIANCE = 32
 #: the block-summed RGB intermediate near 50 MB.
 IRRADIANCE_CHUNK = 1 << 22
 
-#: Smallest face resolution of a prefiltered level: bilinear interpolation
-#: between texel centres 1/16 face apart (~3.6 degrees at a face centre)
-#: lowers the peak of a cosine-wide lobe by ~0.3 %; at 8 it was 1.2 %
-#: (roughness 1, L = max(z, 0), measured), the cost of 16 is negligible.
-LEVEL_RES_MIN = 16
+#: Smallest face resolution of a prefiltered level.  A rough level is
+#: smooth except where a small bright source crosses its lobes' horizon (a
+#: sun-sized feature at any alpha): at alpha 0.6, under the sun, bilinear
+#: reads at random directions were up to 9 % off at 16, 3 % at 32, 1.5 % at
+#: 48 (4096 samples a texel, against Karis' integral there); 48 adds about
+#: 0.8 s to the default precompute.
+LEVEL_RES_MIN = 48
 
 #: Smallest mip of the FIS source chain (a face of 2 x 2 texels: res >= 2
 #: keeps the clamped bilinear of the border pass well defined).
@@ -130,6 +132,12 @@ RES_PER_ALPHA = 5.0
 #: the source itself): level k takes samples (1 + (this - 1) r_k).
 PREFILTER_SAMPLES_GROWTH = 4
 
+#: At most this many more GGX samples a texel on a level coarser than res
+#: (see level_samples): the rough levels' noise (median 0.34 % a texel at
+#: 256 samples, 0.15 % at 1024, alpha 0.6 under the sun) for little time,
+#: their texels being few.
+SAMPLES_PER_TEXEL_SHARE = 4.0
+
 #: The source's bright excess: each texel's radiance above EXCESS_MEAN
 #: times the environment's mean luminance (in luminance, the texel's RGB
 #: scaled) is prefiltered apart from the rest (see prefilter_map): GGX
@@ -139,11 +147,15 @@ PREFILTER_SAMPLES_GROWTH = 4
 #: texel, not by one GGX sample in thousands, and the filtered mips of the
 #: remainder hold no sun to smear (at 4x the mean, the sun's plateau left in
 #: the remainder was 10 % of the roughest level beside it, read blurred).
-#: Quick split-sum map under the sun: levels' error within a tenth of the
-#: own in 53 of 63 cells at 1x, 52 at 2x and 4x (sampling noise decides).
+#: Quick split-sum map under the sun (with linear blending of levels):
+#: levels' error within a tenth of the own in 53 of 63 cells at 1x, 52 at
+#: 2x and 4x (sampling noise decides).
 EXCESS_MEAN = 1.0
 
 #: Environment samples per texel per GGX sample (on the excess alone).
+#: More help the narrow levels beside a sun (a texel facing it, alpha
+#: 0.008, 64 samples: 9 % off at 1x, 0.5 % at 4x) at about 1.4x the
+#: precompute a doubling; more ``samples`` buy the same.
 ENV_SAMPLE_FRACTION = 1.0
 
 #: Entries of the environment sampler's table: texel j holds
@@ -199,6 +211,17 @@ def level_of_alpha(alpha, alphas):
     q = math.log(float(alphas[2]) / a1)
     high = 1.0 + dr.log(dr.maximum(alpha, a1) / a1) / q
     return dr.select(alpha <= a1, low, high)
+
+
+def level_samples(samples: int, res: int, alpha: float) -> int:
+    """GGX samples a texel of a filtered level of ``alpha``: ``samples``
+    times (1 + (PREFILTER_SAMPLES_GROWTH - 1) roughness), and on levels
+    coarser than res as many more as keep the level's cost that of one at
+    res, up to SAMPLES_PER_TEXEL_SHARE x."""
+    r_k = level_resolution(res, alpha)
+    grow = max(1.0 + (PREFILTER_SAMPLES_GROWTH - 1) * math.sqrt(alpha),
+               min((res / r_k) ** 2, SAMPLES_PER_TEXEL_SHARE))
+    return int(round(samples * grow))
 
 
 def level_resolution(res: int, alpha: float) -> int:
@@ -661,8 +684,8 @@ def _texels_dr(texels, m):
 
 class PrefilteredMap:
     """Prefiltered radiance per GGX level (Karis 2013), looked up at
-    (reflection direction, roughness): bilinear within a level, linear
-    between the two levels around :func:`level_of_alpha`.
+    (reflection direction, roughness): bilinear within a level, between
+    levels by :func:`level_weights` at :func:`level_of_alpha`.
 
     Attributes: ``levels`` (list of numpy (6, r_k, r_k, 3)), ``alphas`` and
     ``roughness`` (numpy, per level: :func:`level_alphas` of the level
@@ -700,10 +723,43 @@ class PrefilteredMap:
         r = bounds.clamp(m.Float(roughness) + dr.zeros(m.Float, dr.width(d)), 0.0, 1.0)
         x = bounds.clamp(level_of_alpha(pbr.alpha_from_roughness(r), self.alphas), 0.0, n - 1.0)
         k0 = dr.minimum(dr.floor(x), max(n - 2, 0))
-        t = x - k0
+        weights = level_weights(x - k0, k0, n)
         k0 = m.UInt32(k0)                                      # x in [0, n - 1]: k0 <= n - 2
-        k1 = dr.minimum(k0 + 1, n - 1)
-        return dr.lerp(self._stack.lookup(d, k0, active), self._stack.lookup(d, k1, active), t)
+        out = m.Array3f(0.0)
+        for i, w in zip((-1, 0, 1, 2), weights):
+            if n > 2 or i in (0, 1):
+                k = dr.minimum(m.UInt32(dr.maximum(m.Int32(k0) + i, 0)), n - 1)
+                out += self._stack.lookup(d, k, active) * w
+        return dr.maximum(out, 0.0)
+
+
+def level_weights(t, k0, n):
+    """Weights of levels k0 - 1 .. k0 + 2 for a lookup at the continuous
+    level index k0 + t (t in [0, 1]): from the mirror to level 1 (k0 = 0)
+    linear (in alpha^2: level_of_alpha); between the log-spaced levels
+    Catmull-Rom in log alpha (Catmull & Rom 1974: the cubic through the
+    two levels with tangents (p_{k+1} - p_{k-1}) / 2), a missing outer
+    level (k0 = 1, k0 = n - 2) extrapolated linearly from the two inner
+    ones, which makes that end's tangent the chord.  On the sun's
+    environment, against Karis' integral at the lookup's alpha, linear
+    blending of levels 1.3x apart in alpha was up to 2.3 % off (1.1x apart,
+    56 levels: 0.3 %), Catmull-Rom 0.2 % (benchmarks: the split-sum map's
+    levels' error).  The weights sum to 1.  Returns 4 Floats."""
+    t2 = t * t
+    t3 = t2 * t
+    w = [0.5 * (-t + 2.0 * t2 - t3), 0.5 * (2.0 - 5.0 * t2 + 3.0 * t3),
+         0.5 * (t + 4.0 * t2 - 3.0 * t3), 0.5 * (t3 - t2)]
+    first = k0 <= 1.0                     # level k0 - 1 is the mirror or absent
+    last = k0 >= n - 2.0                  # level k0 + 2 is absent
+    w1 = dr.select(first, w[1] + 2.0 * w[0], w[1])
+    w2 = dr.select(first, w[2] - w[0], w[2])
+    w0 = dr.select(first, 0.0, w[0])
+    w2 = dr.select(last, w2 + 2.0 * w[3], w2)
+    w1 = dr.select(last, w1 - w[3], w1)
+    w3 = dr.select(last, 0.0, w[3])
+    linear = k0 < 0.5                     # mirror to level 1
+    return (dr.select(linear, 0.0, w0), dr.select(linear, 1.0 - t, w1),
+            dr.select(linear, t, w2), dr.select(linear, 0.0, w3))
 
 
 def prefilter_map(radiance, res=128, levels=None, samples=64, source_res=None, fis=True,
@@ -720,8 +776,9 @@ def prefilter_map(radiance, res=128, levels=None, samples=64, source_res=None, f
     samples estimates it; D(h)/4 is their density at n = v).  Here:
     - levels (:func:`level_alphas`): the mirror, then alphas geometric
       from a lobe one source texel wide to 1 (GGX is self-similar in
-      alpha), each at its own resolution :func:`level_resolution`; a lookup
-      interpolates in log alpha (alpha^2 below level 1).  Linear in
+      alpha), each at its own resolution :func:`level_resolution` and
+      sample count :func:`level_samples`; a lookup interpolates in log
+      alpha by Catmull-Rom (:func:`level_weights`; alpha^2 below level 1).  Linear in
       roughness over 6 levels (the former layout) a sun's highlight read
       between levels was up to 12x too bright (the bench's split-sum map);
       Filament's quadratic roughness-to-level mapping over 10 levels still
@@ -951,8 +1008,7 @@ def _prefilter_chunks(m, texels, params, sampler, only=None, stacks=None):
             # in bounds: ids index the source cube's own 6 res^2 texels
             yield k, ids, dr.gather(m.Array3f, texels, m.UInt32(ids.astype(np.uint32)))
             continue
-        rough = math.sqrt(alpha) if k else 0.0
-        n_k = int(round(samples * (1.0 + (PREFILTER_SAMPLES_GROWTH - 1) * rough)))
+        n_k = level_samples(samples, res, alpha) if k else samples
         n_e = 0 if bright is None else max(int(round(ENV_SAMPLE_FRACTION * n_k)), 1)
         u = hammersley(n_k)
         u1, u2 = m.Float(u[0]), m.Float(u[1])

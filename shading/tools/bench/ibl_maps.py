@@ -98,9 +98,13 @@ SS_SAMPLES = {"full": 1 << 18, "quick": 1 << 16, "tiny": 1 << 12}
 #: split sum without its levels; GGX and envmap samples by MIS): its
 #: relative standard error <= 0.1 % at 2^18 under the sun.
 SS_EXACT_SAMPLES = {"full": 1 << 20, "quick": 1 << 18, "tiny": 1 << 12}
-#: Prefiltered map of the split-sum map: (res, samples); full and quick are
-#: deferred's defaults (prefilter_res 128, prefilter_samples 64).
-SS_PREFILTER = {"full": (128, 64), "quick": (128, 64), "tiny": (32, 16)}
+#: The split-sum map's prefiltered map (prefilter_res, prefilter_samples):
+#: deferred's settings at their best, not its defaults (128, 64: see the
+#: report's note), since the map shows the method's own error.
+SS_PREFILTER = {"full": (128, 256), "quick": (128, 256), "tiny": (32, 16)}
+#: deferred's default prefilter_samples, whose levels' error the map
+#: reports beside (not at tiny).
+SS_DEFAULT_SAMPLES = 64
 #: Irradiance map of the dielectric's diffuse term: deferred's default 32.
 SS_IRRADIANCE_RES = {"full": 32, "quick": 32, "tiny": 8}
 
@@ -325,13 +329,17 @@ def split_sum_map(mode: str = "quick", env: Env = "sun", material: str = "metal"
     base_color, metallic = MATERIALS[material]
     res, pf_samples = SS_PREFILTER[mode]
     pref = cubemap.prefilter_map(radiance, res=res, samples=pf_samples, like=mi.Float)
+    # deferred's default prefilter_samples beside it: the levels' error at
+    # the defaults, for the report's note
+    pref_default = None if mode == "tiny" else \
+        cubemap.prefilter_map(radiance, res=res, samples=SS_DEFAULT_SAMPLES, like=mi.Float)
     n, t = _plane(radiance)
     irr = cubemap.irradiance_map(radiance, SS_IRRADIANCE_RES[mode], like=mi.Float)
     E_n = np.array(irr.lookup(mi.Array3f(*(mi.Float(float(c)) for c in n))),
                    dtype=np.float64).reshape(3)
     err = np.zeros((len(roughness), len(angles)))
     se, own, level = np.zeros_like(err), np.zeros_like(err), np.zeros_like(err)
-    level_se = np.zeros_like(err)
+    level_se, level_default = np.zeros_like(err), np.full_like(err, np.nan)
     y_ss, y_ref = np.zeros_like(err), np.zeros_like(err)
     for i, r in enumerate(roughness):
         ref, ref_se = reference_radiance(radiance, n, t, angles, r, base_color, metallic,
@@ -352,10 +360,15 @@ def split_sum_map(mode: str = "quick", env: Env = "sun", material: str = "metal"
             own[i, j] = _lum_np(exact) / den - 1.0
             level[i, j] = (y_ss[i, j] - _lum_np(exact)) / den
             level_se[i, j] = exact_se / den
+            if pref_default is not None:
+                val_d = split_sum_value(radiance, math.cos(ar), r, base_color, metallic,
+                                        pref_default, E_n, r_w)
+                level_default[i, j] = (_lum_np(val_d) - _lum_np(exact)) / den
     return {"name": "split-sum error, %s, %s" % (_env_name(env), material), "kind": "split_sum",
             "env": _env_name(env), "material": material, "roughness": list(roughness),
             "angles": list(angles), "error": err, "se": se, "split_sum": y_ss,
-            "own_error": own, "level_error": level, "level_se": level_se, "exact_samples": SS_EXACT_SAMPLES[mode],
+            "own_error": own, "level_error": level, "level_error_default": level_default,
+            "default_samples": SS_DEFAULT_SAMPLES, "level_se": level_se, "exact_samples": SS_EXACT_SAMPLES[mode],
             "reference": y_ref, "samples": samples, "prefilter_res": res,
             "prefilter_samples": pf_samples, "irradiance_res": SS_IRRADIANCE_RES[mode],
             "plane_tangent": t.tolist()}
@@ -819,6 +832,15 @@ def report_section(maps: dict, out_dir: str) -> str:
                         int((~decidable).sum()), UNRESOLVED_SE, int((ok & ~decidable).sum()),
                         100 * float(np.median(np.abs(level))),
                         100 * float(np.abs(level).max())))
+            if np.isfinite(m.get("level_error_default", np.nan)).all():
+                ok_d, dec_d = level_verdicts(dict(m, level_error=m["level_error_default"]))
+                L.append("At deferred's default prefilter_samples (%d), the levels' error is "
+                         "within a tenth of the own in %d of %d cells (%d undecidable); median "
+                         "|levels'| %.2f %%, largest %.2f %%.\n"
+                         % (m["default_samples"], int(ok_d.sum()), ok_d.size,
+                            int((~dec_d).sum()),
+                            100 * float(np.median(np.abs(m["level_error_default"]))),
+                            100 * float(np.abs(m["level_error_default"]).max())))
             L += markdown_table("roughness \\ angle", ["%g°" % a for a in m["angles"]], [
                 ("%g" % r, ["%+.3f / %+.3f" % (own[i, j], level[i, j])
                             for j in range(len(m["angles"]))])

@@ -294,7 +294,7 @@ def test_prefilter_roughness_zero_is_the_mirror():
     the radiance within the source's bilinear error (measured 8.7e-4 at res
     64)."""
     p = cm.prefilter_map(smooth, 64, levels=4, samples=16, like=L)
-    src = cm.CubeMap.from_radiance(smooth, 64, L)
+    src = cm.CubeMap.from_radiance(smooth, 64, L, cm.SOURCE_SUPERSAMPLE)
     assert np.abs(p.levels[0] - src.texels).max() < 1e-6
     v = random_dirs(2000)
     assert np.abs(np.array(p.lookup(arr(v), 0.0)) - np.array(smooth(arr(v)))).max() < 2e-3
@@ -430,9 +430,14 @@ def test_prefilter_derivatives_are_the_frozen_estimators():
         return np.array(q.lookup(arr(d), L.Float(rough)), dtype=np.float64)
     x = cube(flat)
     dr.enable_grad(x)
-    # prefilter_attached reads the radiance at the source texels' directions,
-    # in texel order: hand it the texels themselves
-    att = cm.prefilter_attached(p, lambda o: x, like=L)
+    # prefilter_attached reads the radiance at SOURCE_SUPERSAMPLE^2 points a
+    # source texel, texel by texel, and averages them: hand each point its
+    # texel's value
+    def texels_of(t):
+        k2 = cm.SOURCE_SUPERSAMPLE ** 2
+        # in bounds: o holds 6 res^2 k2 points, t 6 res^2 texels
+        return lambda o: dr.gather(L.Array3f, t, dr.arange(L.UInt32, dr.width(o)) // k2)
+    att = cm.prefilter_attached(p, texels_of(x), like=L)
     out = att.lookup(arr(d), L.Float(rough))
     dr.backward(dr.sum(dr.dot(out, L.Array3f(*(L.Float(w) for w in weights)))))
     grad = np.array(dr.grad(x)).T
@@ -447,7 +452,7 @@ def test_prefilter_derivatives_are_the_frozen_estimators():
     # forward: the tangent along one texel, every lookup
     y = cube(flat)
     dr.enable_grad(y)
-    att = cm.prefilter_attached(p, lambda o: y, like=L)
+    att = cm.prefilter_attached(p, texels_of(y), like=L)
     out = att.lookup(arr(d), L.Float(rough))
     t = np.zeros_like(flat)
     t[4 * res * res + 7 * res + 7, 0] = 1.0
@@ -457,7 +462,7 @@ def test_prefilter_derivatives_are_the_frozen_estimators():
     up[4 * res * res + 7 * res + 7, 0] += step
     down[4 * res * res + 7 * res + 7, 0] -= step
     np.testing.assert_allclose(fw, (image(up) - image(down)) / (2 * step), atol=2e-5)
-    assert np.abs(fw).max() > 0.01
+    assert np.abs(fw).max() > 1e-3          # the tangent reaches the lookups
 
 
 def test_prefilter_against_scipy_at_zenith():
@@ -504,3 +509,58 @@ def test_filtered_importance_sampling_does_not_alias():
                                      env_samples=False, like=L))
     fis = rel_rms(cm.prefilter_map(sun, 32, levels=6, samples=16, env_samples=False, like=L))
     assert (fis < 0.2).all() and (fis < 0.7 * plain).all(), (plain, fis)
+
+
+def test_source_texels_keep_a_small_discs_power():
+    """The prefilter's source texels average SOURCE_SUPERSAMPLE^2 points:
+    a disc sun 1.3 texels in radius (res 16, three places off the texel
+    grid) keeps its power 2 pi (1 - cos rho) L within 5 % (measured 3.4 %),
+    where texel centres alone (the former point samples) missed it by up
+    to 11.5 %."""
+    res = 16
+    rho = 1.3 * 2.0 / res
+    errs = {}
+    for k in (1, cm.SOURCE_SUPERSAMPLE):
+        worst = 0.0
+        for c in ([0.31, 0.2, 0.93], [0.05, -0.6, 0.8], [0.7, 0.69, 0.18]):
+            c = np.array(c) / np.linalg.norm(c)
+
+            def disc(o, c=c):
+                cos = o.x * float(c[0]) + o.y * float(c[1]) + o.z * float(c[2])
+                return L.Array3f(dr.select(cos > math.cos(rho), 1.0, 0.0))
+            t = np.array(cm.source_texels(disc, res, L, k), dtype=np.float64)[0]
+            power = (t * cm.texel_solid_angles_np(res).reshape(-1)).sum()
+            worst = max(worst, abs(power / (2 * np.pi * (1 - math.cos(rho))) - 1))
+        errs[k] = worst
+    assert errs[cm.SOURCE_SUPERSAMPLE] < 0.05 and errs[1] > 0.1, errs
+
+
+def test_env_samples_reach_the_bilinear_spread_of_a_one_texel_sun():
+    """The environment samples' estimate of ∫ L_x (the excess as lookups
+    read it, bilinear across the seams) equals that integral by uniform
+    sphere sampling (independent, its own standard error) for a sun one
+    texel wide at a face's edge: drawn on the excess's texels alone they
+    missed the part of its tent that falls in the texels around it."""
+    res = 16
+    src = np.full((6, res, res, 3), 0.2)
+    src[4, 0, 5] = 300.0                               # face 4's top row: by the edge
+    es = cm.EnvSampler(src, L)
+    _, excess = es.split(cm._texels_dr(src, L))
+    cube = cm.CubeMap(np.array(excess, dtype=np.float64).T.reshape(6, res, res, 3), L)
+    # the reference: a midpoint rule on a 512^2 grid a face, in solid angle
+    M = 512
+    c = (np.arange(M) + 0.5) * (2.0 / M) - 1.0
+    tt, ss = np.meshgrid(c, c, indexing="ij")
+    jac = (2.0 / M) ** 2 * (1.0 + ss * ss + tt * tt) ** -1.5
+    ref = 0.0
+    for f in range(6):
+        dd = cm.FACES[f, 0] + ss[..., None] * cm.FACES[f, 1] + tt[..., None] * cm.FACES[f, 2]
+        dd = (dd / np.linalg.norm(dd, axis=-1, keepdims=True)).reshape(-1, 3)
+        ref += (np.array(cube.lookup(arr(dd)))[0] * jac.reshape(-1)).sum()
+    n = 1 << 20
+    u = rng(21).random((3, n)).astype(np.float32)
+    d, p = es.sample(L.Float(u[0]), L.Float(u[1]), L.Float(u[2]))
+    x = np.array(cube.lookup(d))[0] / np.maximum(np.array(p), 1e-30)
+    est, est_se = x.mean(), x.std() / math.sqrt(n)
+    assert abs(est - ref) < 4 * est_se + 1e-3 * ref, (est, ref, est_se)
+    assert est_se < 0.01 * ref

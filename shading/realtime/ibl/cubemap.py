@@ -498,10 +498,16 @@ class CubeMap:
                 m.Float(texel_solid_angles_np(res).reshape(-1)))
 
     @classmethod
-    def from_radiance(cls, radiance, res, like=None):
-        """The cube map of ``radiance`` point-sampled at texel centres."""
-        d, _ = cls.directions(res, like)
-        vals = radiance_numpy(radiance, d)
+    def from_radiance(cls, radiance, res, like=None, supersample=1):
+        """The cube map of ``radiance`` point-sampled at texel centres, or
+        with ``supersample`` > 1 averaged over supersample^2 points a texel
+        (:func:`source_texels`)."""
+        if int(supersample) > 1:
+            m = _module(like)
+            vals = np.array(source_texels(radiance, res, m, supersample), dtype=np.float64)
+        else:
+            d, _ = cls.directions(res, like)
+            vals = radiance_numpy(radiance, d)
         return cls(vals.T.reshape(6, res, res, 3), like)
 
     def attached(self, levels):
@@ -672,6 +678,39 @@ class _IrradianceOp(dr.CustomOp):
         self.set_grad_in("weighted", out)
 
 
+#: Points a side over which the prefilter's source cube averages each
+#: texel (SOURCE_SUPERSAMPLE^2 a texel, weighted by solid angle).  Point
+#: samples at texel centres lost or gained part of a sun a texel or two
+#: wide: the rough levels under the sky's small sun came out 1 % low at
+#: 128^2 (0.06 % from a 512^2 source), whatever the samples.
+SOURCE_SUPERSAMPLE = 4
+
+
+def source_texels(radiance, res, m, supersample=SOURCE_SUPERSAMPLE):
+    """Array3f (texel order) of ``radiance`` averaged over each texel of a
+    res^2 cube: supersample^2 points at the centres of a regular grid in
+    face coordinates, weighted by their solid angle (1 + s^2 + t^2)^(-3/2);
+    differentiable in what ``radiance`` returns."""
+    k = int(supersample)
+    sub = (np.arange(k) + 0.5) / k
+    cell = 2.0 / res
+    base = np.arange(res) * cell - 1.0
+    # per texel (face, row, col), its k x k points (row-major), texel-major
+    t = (base[:, None] + sub[None, :] * cell)             # (res, k)
+    tt = np.broadcast_to(t[:, None, :, None], (res, res, k, k))
+    ss = np.broadcast_to(t[None, :, None, :], (res, res, k, k))
+    w = (1.0 + ss * ss + tt * tt) ** -1.5
+    w = w / w.sum(axis=(2, 3), keepdims=True)
+    d = (FACES[:, None, None, None, None, 0, :] + ss[None, ..., None] * FACES[:, None, None, None, None, 1, :]
+         + tt[None, ..., None] * FACES[:, None, None, None, None, 2, :])
+    d = (d / np.linalg.norm(d, axis=-1, keepdims=True)).reshape(-1, 3)
+    wts = np.broadcast_to(w[None], (6, res, res, k, k)).reshape(-1)
+    dirs = m.Array3f(*(m.Float(d[:, i].astype(np.float32)) for i in range(3)))
+    val = m.Array3f(radiance(dirs)) * m.Float(wts.astype(np.float32))
+    dr.eval(val)            # once: block_sum would evaluate each channel anew
+    return dr.block_sum(val, k * k)
+
+
 def _texels_dr(texels, m):
     """numpy (6, r, r, 3) -> Array3f in texel order."""
     t = np.asarray(texels, dtype=np.float32).reshape(-1, 3)
@@ -802,7 +841,9 @@ def prefilter_map(radiance, res=128, levels=None, samples=64, source_res=None, f
         levels: level count (>= 1; default :func:`default_levels`).
         samples: GGX samples per texel of level 1 (more on rougher levels).
         source_res: face resolution of the radiance cube map sampled from
-            ``radiance`` (default res), with its box mip chain.
+            ``radiance`` (default res; each texel the mean of
+            SOURCE_SUPERSAMPLE^2 points: :func:`source_texels`), with its
+            box mip chain.
         fis: filtered importance sampling; False reads mip 0 only (plain
             importance sampling: aliases with few samples).
         lod_bias: added to the FIS lod (default FIS_LOD_BIAS).
@@ -817,9 +858,10 @@ def prefilter_map(radiance, res=128, levels=None, samples=64, source_res=None, f
     if levels < 1 or samples < 1:
         raise ValueError(f"prefilter_map: levels and samples must be >= 1, got {levels}, {samples}")
     source_res = int(source_res or res)
-    base = CubeMap.from_radiance(radiance, source_res, m)
+    base = CubeMap.from_radiance(radiance, source_res, m, SOURCE_SUPERSAMPLE)
     params = dict(res=res, levels=levels, samples=samples, source_res=source_res,
-                  fis=bool(fis), lod_bias=float(lod_bias), env_samples=bool(env_samples))
+                  fis=bool(fis), lod_bias=float(lod_bias), env_samples=bool(env_samples),
+                  supersample=SOURCE_SUPERSAMPLE)
     sampler = EnvSampler(base.texels, m, EXCESS_MEAN if env_samples else math.inf)
     texels = _texels_dr(base.texels, m)
     alphas = level_alphas(levels, res)
@@ -844,10 +886,12 @@ class EnvSampler:
 
     Sampling: a table of ENV_TABLE_SIZE entries, texel j owning the entries
     whose centre falls in its interval of the excess power's CDF (power =
-    excess luminance x solid angle), so pmf_j = count_j / size exactly (0
-    below one entry's worth: the GGX samples cover those); uniform in face
-    coordinates inside the texel; one gather a sample.  The density of a
-    direction is its texel's pmf_j over the texel's solid angle there:
+    the excess's bilinear reconstruction's luminance over the texel x solid
+    angle: :func:`_bilinear_power`), so pmf_j = count_j / size exactly (a
+    texel of the excess that would own no entry is given back to the
+    remainder); uniform in face coordinates inside the texel; one gather a
+    sample.  The density of a direction is its texel's pmf_j over the
+    texel's solid angle there:
     pdf_omega = pmf_j (1 + s^2 + t^2)^(3/2) / (2 / res)^2.  ``empty``: no
     excess (constant or dark environments, or excess_mean = inf)."""
 
@@ -860,22 +904,34 @@ class EnvSampler:
         tau = float(excess_mean) * float((lum * omega).sum() / (4.0 * math.pi))
         keep = np.where(lum > tau, tau / np.maximum(lum, 1e-300), 1.0) if tau > 0 \
             else np.ones_like(lum)
-        self.keep = keep                                     # numpy (6, r, r)
-        self._keep = m.Float(keep.reshape(-1).astype(np.float32))
-        power = (lum * (1.0 - keep) * omega).reshape(-1)
-        total = power.sum()
-        self.empty = not total > 0
-        if self.empty:
-            power = np.ones_like(power)
-            total = power.sum()
         # the CDF runs along each face's Morton (Z-order) curve, so that
         # samples stratified in the table's entries are stratified in 2-D
         # over a bright region, not along its rows only
         order = _morton_order(r)
-        cdf = np.cumsum(power[order]) / total
         centres = (np.arange(ENV_TABLE_SIZE) + 0.5) / ENV_TABLE_SIZE
-        table = order[np.minimum(np.searchsorted(cdf, centres, side="right"), power.size - 1)]
-        counts = np.bincount(table, minlength=power.size)
+        for _ in range(4):
+            power = _bilinear_power(lum * (1.0 - keep), omega, m).reshape(-1)
+            total = power.sum()
+            if not total > 0:
+                break
+            cdf = np.cumsum(power[order]) / total
+            table = order[np.minimum(np.searchsorted(cdf, centres, side="right"),
+                                     power.size - 1)]
+            counts = np.bincount(table, minlength=power.size)
+            # a texel of the excess that no entry draws goes back to the
+            # remainder, which the GGX samples read filtered: read at mip 0
+            # by them alone, the sky's faint excess beside a small sun was
+            # 2-10 % noise on the rough levels (the bench's sky map)
+            orphan = (counts.reshape(keep.shape) == 0) & (keep < 1.0)
+            if not orphan.any():
+                break
+            keep = np.where(orphan, 1.0, keep)
+        self.keep = keep                                     # numpy (6, r, r)
+        self._keep = m.Float(keep.reshape(-1).astype(np.float32))
+        self.empty = not total > 0
+        if self.empty:
+            table = np.zeros(ENV_TABLE_SIZE, dtype=np.int64)
+            counts = np.bincount(table, minlength=lum.size)
         self._table = m.UInt32(table.astype(np.uint32))
         self._pmf = m.Float((counts / ENV_TABLE_SIZE).astype(np.float32))
 
@@ -919,6 +975,38 @@ class EnvSampler:
     def _density(self, pmf, s, t):
         q = 1.0 + s * s + t * t
         return pmf * q * dr.sqrt(q) * (0.25 * self.res * self.res)
+
+
+#: Sub-texel points a side over which _bilinear_power averages a texel.
+SPREAD_SUB = 4
+
+
+def _bilinear_power(excess, omega, m):
+    """The power that lookups read in each texel (numpy (6, r, r)) of an
+    excess of luminance ``excess`` (numpy (6, r, r)): its bilinear
+    reconstruction (with the seams' border taps, as :class:`CubeMap`
+    reads it) averaged over SPREAD_SUB^2 points of the texel, times the
+    texel's solid angle.  A texel's sample reaches the texels around it
+    (its tent), across a face's edge too; the environment samples then
+    reach all of the excess that the lookups read.  Drawn on the excess's
+    own texels only, they missed what bilinear reads spread around a sun a
+    texel or two wide (both benches' suns lie near a face's edge), the GGX
+    samples alone found it rarely, and the rough levels came out 1.5-2.4 %
+    low beside the sky's small sun (alpha 0.6, 1024 samples)."""
+    r = excess.shape[1]
+    cube = CubeMap(np.repeat(np.asarray(excess, dtype=np.float64)[..., None], 3, axis=-1), m)
+    k = SPREAD_SUB
+    sub = (np.arange(k) + 0.5) / k
+    c = (np.arange(r)[:, None] + sub[None, :]).reshape(-1) * (2.0 / r) - 1.0   # r k points
+    tt, ss = np.meshgrid(c, c, indexing="ij")
+    total = np.zeros((6, r * k, r * k))
+    for f in range(6):
+        d = FACES[f, 0] + ss[..., None] * FACES[f, 1] + tt[..., None] * FACES[f, 2]
+        d = d.reshape(-1, 3)
+        v = cube.lookup(m.Array3f(*(m.Float(d[:, i].astype(np.float32)) for i in range(3))))
+        total[f] = np.array(v[0], dtype=np.float64).reshape(r * k, r * k)
+    mean = total.reshape(6, r, k, r, k).mean(axis=(2, 4))
+    return np.maximum(mean, 0.0) * omega
 
 
 @functools.lru_cache(maxsize=None)
@@ -1110,8 +1198,7 @@ def prefilter_attached(pm, radiance, like=None):
     :class:`_PrefilterOp`, with the primal's samples)."""
     m = _module(like)
     p = pm.params
-    d, _ = CubeMap.directions(p["source_res"], m)
-    texels = m.Array3f(radiance(d))
+    texels = source_texels(radiance, p["source_res"], m, p.get("supersample", 1))
     if not dr.grad_enabled(texels):
         return pm
     return pm.attached(list(dr.custom(_PrefilterOp, texels, pm)))

@@ -47,15 +47,19 @@ error (map minus the exact prefilter at the cell's roughness and
 direction; now by GGX and envmap samples with MIS, 2^20 a cell, before
 by GGX samples alone, 2^16, 2-3 % noisy near the sun), levels' error
 within a tenth of the split sum's own: with 10 levels on Filament's
-quadratic mapping and GGX samples alone, 66 / 37 of 132 cells (sun / sky, metal; median 1.8 % / 5.5 %, largest 28 % /
-50 %); with the levels of shading.realtime.ibl.cubemap (the mirror and 21
-levels at a constant alpha ratio, each at its own resolution, the bright
-excess found by environment samples) 110 / 82 (median 0.31 % / 0.84 %,
-largest 6.2 % / 16 %); dielectric 113 -> 129 (sun) and 50 -> 103 (sky).
-What remains is sampling noise of the narrow levels within ~15 degrees
-of a sun, the source cube's resampling (+1 % in the GGX tails at 128^2)
-and bilinear reads of the tails; cells whose own error is below the
-measurement's noise cannot be decided (10 of 132, sun metal).
+quadratic mapping and GGX samples alone, 66 / 37 of 132 cells (sun / sky,
+metal; median 1.8 % / 5.5 %, largest 28 % / 50 %); with the levels of
+shading.realtime.ibl.cubemap (the mirror and 21 levels at a constant
+alpha ratio, each at its own resolution, read by Catmull-Rom in log
+alpha; the bright excess found by environment samples over the texels
+its bilinear reads cover; source texels averaged over 4 x 4 points), at
+prefilter_samples 256: 119 / 117 (median 0.09 % / 0.24 %, largest 3.5 % /
+3.5 %; 10 / 6 cells undecidable), at the default 64: 118 / 100;
+dielectric 132 and 129 of 132 (sun, sky; 129 and 121 at 64).  What
+remains under the sun: narrow lobes facing its edge at res 128 (0.1, 50
+and 60 degrees: 0.29 % and 3.5 % against 0.28 % and 3.5 % allowed) and
+0.19 % at (0.9, 0 degrees) against 0.10 %; cells whose own error is below
+the measurement's noise cannot be decided.
 White dielectric: > 5 % in 52 (sun) / 55 (sky) cells, from 30-50 degrees
 on at roughness <= 0.5 to 80-85 degrees at 0.8-1; > 20 % in 24 / 32
 cells, mostly at 75-89 degrees.  SH order 2 rings to -1.8 % of the

@@ -321,26 +321,29 @@ def _constant_levels(values, res=8):
 
 def test_level_weights_reproduce_quadratics_and_lines():
     """Catmull-Rom in the level index (log alpha above level 1) is exact
-    for a quadratic in the index between interior levels, and for a line
-    in the end segments (their missing outer level extrapolated
-    linearly); the weights sum to 1 (a constant stays constant)."""
+    for a quadratic in the index from level 2 on (the rough end's missing
+    level extrapolated by a quadratic), for a line between levels 1 and 2
+    (the narrow end's, linearly); with only two log-spaced levels it is
+    linear; the weights sum to 1."""
     n = 9
     k = np.arange(n, dtype=float)
-    quad = 2.0 + 0.3 * (k - 3.0) + 0.05 * (k - 3.0) ** 2
-    line = 1.0 + 0.25 * k
-    pq, pl = _constant_levels(quad), _constant_levels(line)
+    pq = _constant_levels(2.0 + 0.3 * (k - 3.0) + 0.05 * (k - 3.0) ** 2)
+    pl = _constant_levels(1.0 + 0.25 * k)
     alphas = pq.alphas
     d = arr(random_dirs(4))
-    for x in np.linspace(1.0, n - 1.0, 41)[1:-1]:
-        alpha = alphas[1] * (alphas[2] / alphas[1]) ** (x - 1.0)
-        r = math.sqrt(alpha)
-        got_l = np.array(pl.lookup(d, r))
-        np.testing.assert_allclose(got_l, 1.0 + 0.25 * x, rtol=2e-5)
-        if 2.0 <= x <= n - 3.0:
+    for x in np.linspace(1.0, n - 1.0, 41):
+        r = math.sqrt(alphas[1] * (alphas[2] / alphas[1]) ** (x - 1.0))
+        np.testing.assert_allclose(np.array(pl.lookup(d, r)), 1.0 + 0.25 * x, rtol=2e-5)
+        if x >= 2.0:
             want = 2.0 + 0.3 * (x - 3.0) + 0.05 * (x - 3.0) ** 2
             np.testing.assert_allclose(np.array(pq.lookup(d, r)), want, rtol=2e-5)
-    w = cm.level_weights(L.Float(np.linspace(0, 1, 11)), L.Float(np.full(11, 4.0)), n)
-    np.testing.assert_allclose(sum(np.array(x) for x in w), 1.0, atol=1e-6)
+    p3 = _constant_levels([0.0, 1.0, 3.0])
+    a3 = p3.alphas
+    alpha = math.sqrt(a3[1] * a3[2])                     # halfway in log alpha
+    np.testing.assert_allclose(np.array(p3.lookup(d, math.sqrt(alpha))), 2.0, rtol=2e-5)
+    for k0 in (0.0, 1.0, 4.0, 7.0):
+        w = cm.level_weights(L.Float(np.linspace(0, 1, 11)), L.Float(np.full(11, k0)), n)
+        np.testing.assert_allclose(sum(np.array(x) for x in w), 1.0, atol=1e-6)
 
 
 def _sun_tail_reference(theta, alpha, sigma, L_s, sky_L):

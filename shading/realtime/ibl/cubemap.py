@@ -777,28 +777,36 @@ def level_weights(t, k0, n):
     level index k0 + t (t in [0, 1]): from the mirror to level 1 (k0 = 0)
     linear (in alpha^2: level_of_alpha); between the log-spaced levels
     Catmull-Rom in log alpha (Catmull & Rom 1974: the cubic through the
-    two levels with tangents (p_{k+1} - p_{k-1}) / 2), a missing outer
-    level (k0 = 1, k0 = n - 2) extrapolated linearly from the two inner
-    ones, which makes that end's tangent the chord.  On the sun's
-    environment, against Karis' integral at the lookup's alpha, linear
-    blending of levels 1.3x apart in alpha was up to 2.3 % off (1.1x apart,
-    56 levels: 0.3 %), Catmull-Rom 0.2 % (benchmarks: the split-sum map's
-    levels' error).  The weights sum to 1.  Returns 4 Floats."""
+    two levels with tangents (p_{k+1} - p_{k-1}) / 2).  The outer level
+    missing at the rough end (k0 = n - 2) is extrapolated by the quadratic
+    through the three levels below it (the segment then reproduces a
+    quadratic in log alpha), at the narrow end (k0 = 1) linearly from the
+    two above (narrow levels beside a sun are noisy, and a quadratic's
+    weights 3, -3, 1 raised the noise: roughness 0.05 at 40 degrees under
+    the sun, 0.9 % -> 1.3 %); linear when only two log-spaced levels exist.
+    On the sun's environment, against Karis' integral at the lookup's
+    alpha, linear blending of levels 1.3x apart in alpha was up to 2.3 %
+    off (1.1x apart, 56 levels: 0.3 %), Catmull-Rom 0.2 %; in the last
+    segment (roughness 0.9, 0-60 degrees) a linear end was 0.24-0.53 % off,
+    the quadratic one 0.01-0.1 %.  The weights sum to 1.  Returns 4
+    Floats."""
     t2 = t * t
     t3 = t2 * t
-    w = [0.5 * (-t + 2.0 * t2 - t3), 0.5 * (2.0 - 5.0 * t2 + 3.0 * t3),
-         0.5 * (t + 4.0 * t2 - 3.0 * t3), 0.5 * (t3 - t2)]
+    w0, w1, w2, w3 = (0.5 * (-t + 2.0 * t2 - t3), 0.5 * (2.0 - 5.0 * t2 + 3.0 * t3),
+                      0.5 * (t + 4.0 * t2 - 3.0 * t3), 0.5 * (t3 - t2))
     first = k0 <= 1.0                     # level k0 - 1 is the mirror or absent
     last = k0 >= n - 2.0                  # level k0 + 2 is absent
-    w1 = dr.select(first, w[1] + 2.0 * w[0], w[1])
-    w2 = dr.select(first, w[2] - w[0], w[2])
-    w0 = dr.select(first, 0.0, w[0])
-    w2 = dr.select(last, w2 + 2.0 * w[3], w2)
-    w1 = dr.select(last, w1 - w[3], w1)
-    w3 = dr.select(last, 0.0, w[3])
-    linear = k0 < 0.5                     # mirror to level 1
-    return (dr.select(linear, 0.0, w0), dr.select(linear, 1.0 - t, w1),
-            dr.select(linear, t, w2), dr.select(linear, 0.0, w3))
+    # p_{k0-1} = 2 p_{k0} - p_{k0+1}
+    f1, f2 = w1 + 2.0 * w0, w2 - w0
+    # p_{k0+2} = 3 p_{k0+1} - 3 p_{k0} + p_{k0-1}
+    l0, l1, l2 = w0 + w3, w1 - 3.0 * w3, w2 + 3.0 * w3
+    linear = (k0 < 0.5) | (first & last)  # mirror to level 1, or two log levels
+    zero = 0.0 * t
+    w0 = dr.select(linear | first, zero, dr.select(last, l0, w0))
+    w1 = dr.select(linear, 1.0 - t, dr.select(first, f1, dr.select(last, l1, w1)))
+    w2 = dr.select(linear, t, dr.select(first, f2, dr.select(last, l2, w2)))
+    w3 = dr.select(linear | last, zero, w3)
+    return w0, w1, w2, w3
 
 
 def prefilter_map(radiance, res=128, levels=None, samples=64, source_res=None, fis=True,

@@ -53,8 +53,9 @@ shading.realtime.ibl.cubemap (the mirror and 21 levels at a constant
 alpha ratio, each at its own resolution, read by Catmull-Rom in log
 alpha; the bright excess found by environment samples over the texels
 its bilinear reads cover; source texels averaged over 4 x 4 points), at
-prefilter_samples 256: see the report's tables (10 / 6 cells
-undecidable).  What remains under the sun is the narrow lobes facing its
+prefilter_samples 256: 119 / 118 (median 0.09 % / 0.24 %, largest
+3.5 % / 3.5 %; 10 / 6 cells undecidable), at the default 64: 118 / 100;
+dielectric 132 and 129 of 132 (sun, sky; 129 and 120 at 64).  What remains under the sun is the narrow lobes facing its
 edge at res 128 (roughness 0.05 at 40 degrees, 0.1 at 50 and 60) and
 0.15 % at (0.9, 0 degrees) against 0.10 % allowed; cells whose own error
 is below the measurement's noise cannot be decided.

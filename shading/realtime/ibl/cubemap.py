@@ -767,6 +767,7 @@ class PrefilteredMap:
         out = m.Array3f(0.0)
         for i, w in zip((-1, 0, 1, 2), weights):
             if n > 2 or i in (0, 1):
+                # in bounds: k0 an integer in [0, n - 2], k clamped to [0, n - 1]
                 k = dr.minimum(m.UInt32(dr.maximum(m.Int32(k0) + i, 0)), n - 1)
                 out += self._stack.lookup(d, k, active) * w
         return dr.maximum(out, 0.0)

@@ -686,17 +686,15 @@ class _IrradianceOp(dr.CustomOp):
 SOURCE_SUPERSAMPLE = 4
 
 
-def source_texels(radiance, res, m, supersample=SOURCE_SUPERSAMPLE):
-    """Array3f (texel order) of ``radiance`` averaged over each texel of a
-    res^2 cube: supersample^2 points at the centres of a regular grid in
-    face coordinates, weighted by their solid angle (1 + s^2 + t^2)^(-3/2);
-    differentiable in what ``radiance`` returns."""
-    k = int(supersample)
+def _subtexel_points(res, k):
+    """k x k points a texel of a res^2 cube, at the centres of a regular
+    grid in face coordinates, texel by texel (face, row, column; the
+    texel's points consecutive, row-major): (numpy (6 res^2 k^2, 3) unit
+    directions, their solid-angle weights (1 + s^2 + t^2)^(-3/2)
+    normalised to sum to 1 over each texel)."""
     sub = (np.arange(k) + 0.5) / k
     cell = 2.0 / res
-    base = np.arange(res) * cell - 1.0
-    # per texel (face, row, col), its k x k points (row-major), texel-major
-    t = (base[:, None] + sub[None, :] * cell)             # (res, k)
+    t = (np.arange(res) * cell - 1.0)[:, None] + sub[None, :] * cell     # (res, k)
     tt = np.broadcast_to(t[:, None, :, None], (res, res, k, k))
     ss = np.broadcast_to(t[None, :, None, :], (res, res, k, k))
     w = (1.0 + ss * ss + tt * tt) ** -1.5
@@ -704,7 +702,16 @@ def source_texels(radiance, res, m, supersample=SOURCE_SUPERSAMPLE):
     d = (FACES[:, None, None, None, None, 0, :] + ss[None, ..., None] * FACES[:, None, None, None, None, 1, :]
          + tt[None, ..., None] * FACES[:, None, None, None, None, 2, :])
     d = (d / np.linalg.norm(d, axis=-1, keepdims=True)).reshape(-1, 3)
-    wts = np.broadcast_to(w[None], (6, res, res, k, k)).reshape(-1)
+    return d, np.broadcast_to(w[None], (6, res, res, k, k)).reshape(-1)
+
+
+def source_texels(radiance, res, m, supersample=SOURCE_SUPERSAMPLE):
+    """Array3f (texel order) of ``radiance`` averaged over each texel of a
+    res^2 cube: supersample^2 points at the centres of a regular grid in
+    face coordinates, weighted by their solid angle (1 + s^2 + t^2)^(-3/2);
+    differentiable in what ``radiance`` returns."""
+    k = int(supersample)
+    d, wts = _subtexel_points(res, k)
     dirs = m.Array3f(*(m.Float(d[:, i].astype(np.float32)) for i in range(3)))
     val = m.Array3f(radiance(dirs)) * m.Float(wts.astype(np.float32))
     dr.eval(val)            # once: block_sum would evaluate each channel anew
@@ -1004,17 +1011,9 @@ def _bilinear_power(excess, omega, m):
     low beside the sky's small sun (alpha 0.6, 1024 samples)."""
     r = excess.shape[1]
     cube = CubeMap(np.repeat(np.asarray(excess, dtype=np.float64)[..., None], 3, axis=-1), m)
-    k = SPREAD_SUB
-    sub = (np.arange(k) + 0.5) / k
-    c = (np.arange(r)[:, None] + sub[None, :]).reshape(-1) * (2.0 / r) - 1.0   # r k points
-    tt, ss = np.meshgrid(c, c, indexing="ij")
-    total = np.zeros((6, r * k, r * k))
-    for f in range(6):
-        d = FACES[f, 0] + ss[..., None] * FACES[f, 1] + tt[..., None] * FACES[f, 2]
-        d = d.reshape(-1, 3)
-        v = cube.lookup(m.Array3f(*(m.Float(d[:, i].astype(np.float32)) for i in range(3))))
-        total[f] = np.array(v[0], dtype=np.float64).reshape(r * k, r * k)
-    mean = total.reshape(6, r, k, r, k).mean(axis=(2, 4))
+    d, _ = _subtexel_points(r, SPREAD_SUB)
+    v = cube.lookup(m.Array3f(*(m.Float(d[:, i].astype(np.float32)) for i in range(3))))
+    mean = np.array(v[0], dtype=np.float64).reshape(6, r, r, -1).mean(axis=-1)
     return np.maximum(mean, 0.0) * omega
 
 

@@ -290,27 +290,35 @@ def test_level_layout():
 
 
 def test_prefilter_roughness_zero_is_the_mirror():
-    """Level 0 is the source cube map itself; lookups at roughness 0 equal
-    the radiance within the source's bilinear error (measured 8.7e-4 at res
-    64)."""
+    """Level 0 is the source cube's box mip at res (the source itself when
+    source_res = res); lookups at roughness 0 equal the radiance within the
+    source's bilinear error (measured 8.7e-4 at res 64)."""
     p = cm.prefilter_map(smooth, 64, levels=4, samples=16, like=L)
+    assert p.params["source_res"] == cm.SOURCE_RES_FACTOR * 64
+    src = cm.CubeMap.from_radiance(smooth, p.params["source_res"], L, cm.SOURCE_SUPERSAMPLE)
+    mips = cm.mip_chain(src.texels)
+    assert np.abs(p.levels[0] - mips[int(math.log2(cm.SOURCE_RES_FACTOR))]).max() < 1e-6
+    same = cm.prefilter_map(smooth, 64, levels=2, samples=4, source_res=64, like=L)
     src = cm.CubeMap.from_radiance(smooth, 64, L, cm.SOURCE_SUPERSAMPLE)
-    assert np.abs(p.levels[0] - src.texels).max() < 1e-6
+    assert np.abs(same.levels[0] - src.texels).max() < 1e-6
     v = random_dirs(2000)
     assert np.abs(np.array(p.lookup(arr(v), 0.0)) - np.array(smooth(arr(v)))).max() < 2e-3
 
 
 def test_prefilter_interpolates_between_levels():
-    """Between the mirror and level 1 a lookup is linear in alpha^2
-    (halfway at alpha^2 = (alpha_0^2 + alpha_1^2) / 2); at roughness 1 the
-    last level."""
+    """Between the mirror and level 1 a lookup is the quadratic in alpha^2
+    through the mirror, levels 1 and 2 (halfway in alpha^2, t = 1/2: the
+    Lagrange weights of the nodes 0, 1, tau); at roughness 1 the last
+    level."""
     p = cm.prefilter_map(smooth, 16, levels=4, samples=16, like=L)
     v = arr(random_dirs(200))
     a = p.alphas
     np.testing.assert_allclose(p.roughness[1:], np.sqrt(a[1:]))
     got = np.array(p.lookup(v, math.sqrt(math.sqrt(0.5 * (a[0] ** 2 + a[1] ** 2)))))
-    ends = 0.5 * (np.array(p.level(0).lookup(v)) + np.array(p.level(1).lookup(v)))
-    assert np.abs(got - ends).max() < 1e-5
+    tau, t = (a[2] ** 2 - a[0] ** 2) / (a[1] ** 2 - a[0] ** 2), 0.5
+    w = ((t - 1) * (t - tau) / tau, t * (t - tau) / (1 - tau), t * (t - 1) / (tau * (tau - 1)))
+    want = sum(wk * np.array(p.level(k).lookup(v)) for k, wk in enumerate(w))
+    assert np.abs(got - want).max() < 1e-5
     np.testing.assert_allclose(np.array(p.lookup(v, 1.0)), np.array(p.level(3).lookup(v)), atol=1e-6)
 
 
@@ -323,8 +331,9 @@ def test_level_weights_reproduce_quadratics_and_lines():
     """Catmull-Rom in the level index (log alpha above level 1) is exact
     for a quadratic in the index from level 2 on (the rough end's missing
     level extrapolated by a quadratic), for a line between levels 1 and 2
-    (the narrow end's, linearly); with only two log-spaced levels it is
-    linear; the weights sum to 1."""
+    (the narrow end's, linearly), from the mirror to level 1 for a
+    quadratic in alpha^2; with only two log-spaced levels it is linear; the
+    weights sum to 1."""
     n = 9
     k = np.arange(n, dtype=float)
     pq = _constant_levels(2.0 + 0.3 * (k - 3.0) + 0.05 * (k - 3.0) ** 2)
@@ -341,9 +350,20 @@ def test_level_weights_reproduce_quadratics_and_lines():
     a3 = p3.alphas
     alpha = math.sqrt(a3[1] * a3[2])                     # halfway in log alpha
     np.testing.assert_allclose(np.array(p3.lookup(d, math.sqrt(alpha))), 2.0, rtol=2e-5)
+    # from the mirror to level 1: the quadratic in alpha^2 through the
+    # mirror, levels 1 and 2
+    def f(a2):
+        x = a2 / alphas[1] ** 2
+        return 1.0 + 0.8 * x - 0.1 * x * x
+    pm = _constant_levels(f(alphas ** 2))
+    for a in np.linspace(alphas[0], alphas[1], 9):
+        r = math.sqrt(a)
+        np.testing.assert_allclose(np.array(pm.lookup(d, r)), f(a * a), rtol=2e-5)
     for k0 in (0.0, 1.0, 4.0, 7.0):
-        w = cm.level_weights(L.Float(np.linspace(0, 1, 11)), L.Float(np.full(11, k0)), n)
-        np.testing.assert_allclose(sum(np.array(x) for x in w), 1.0, atol=1e-6)
+        for tau in (None, pm._tau):
+            w = cm.level_weights(L.Float(np.linspace(0, 1, 11)), L.Float(np.full(11, k0)), n,
+                                 tau)
+            np.testing.assert_allclose(sum(np.array(x) for x in w), 1.0, atol=1e-6)
 
 
 def _sun_tail_reference(theta, alpha, sigma, L_s, sky_L):
@@ -407,25 +427,32 @@ def test_prefilter_finds_a_small_suns_tails():
     assert worst < 0.04 and worst_plain > 0.1, (np.round(errors, 4), np.round(errors_plain, 4))
 
 
-def test_prefilter_derivatives_are_the_frozen_estimators():
+@pytest.mark.parametrize("factor", [1, cm.SOURCE_RES_FACTOR])
+def test_prefilter_derivatives_are_the_frozen_estimators(factor):
     """prefilter_attached's derivatives (the custom adjoint: only the texels
     a lookup reads are computed again; the forward tangent: the prefilter of
     the tangent) against central differences of the prefilter itself with
     its sampling (excess split, environment samples) frozen, on an
     environment with a bright excess: the estimator is then linear in the
-    texels, so the differences are exact up to float rounding."""
-    res = 16
+    texels, so the differences are exact up to float rounding.  With the
+    source at res (the mirror is the source) and at the default factor
+    (the mirror is its box mip)."""
+    res = 16 * factor                                      # the source's resolution
     src = cm.CubeMap.from_radiance(smooth, res, L).texels.copy()
     src[4, 7:9, 7:9] *= 40.0                               # a bright patch: an excess
     flat = src.reshape(-1, 3)
 
     def cube(t):
         return L.Array3f(*(L.Float(c) for c in np.asarray(t, dtype=np.float32).T))
-    p = cm.prefilter_map(cm.CubeMap(src, L).lookup, res, levels=5, samples=16, like=L)
+    p = cm.prefilter_map(cm.CubeMap(src, L).lookup, 16, levels=5, samples=16, source_res=res,
+                         like=L)
     assert not p.sampler.empty
-    d = random_dirs(300, seed=4)
-    rough = rng(5).random(300)
-    weights = rng(6).uniform(0.0, 1.0, (3, 300))
+    # random lookups, and near-mirror ones around the patch (face +Z,
+    # s = -0.5, t = -0.5: d = (s, -t, 1)), which read level 0 there
+    near = np.array([-0.5, 0.5, 1.0])[:, None] + rng(7).uniform(-0.06, 0.06, (3, 100))
+    d = np.concatenate([random_dirs(300, seed=4), near / np.linalg.norm(near, axis=0)], axis=1)
+    rough = np.concatenate([rng(5).random(300), rng(8).uniform(0.0, 0.15, 100)])
+    weights = rng(6).uniform(0.0, 1.0, (3, 400))
 
     def image(t):
         levels = [np.array(x) for x in cm._prefilter_levels(L, cube(t), p.params, p.sampler)]
@@ -567,3 +594,44 @@ def test_env_samples_reach_the_bilinear_spread_of_a_one_texel_sun():
     est, est_se = x.mean(), x.std() / math.sqrt(n)
     assert abs(est - ref) < 4 * est_se + 1e-3 * ref, (est, ref, est_se)
     assert est_se < 0.01 * ref
+
+
+def test_env_samples_follow_the_bilinear_excess_inside_a_texel():
+    """The environment sampler draws inside each quadrant of a texel in
+    proportion to the excess's bilinear patch there, so a sample's weight
+    L_x / pdf is the same wherever it lands up to the solid angle's
+    Jacobian over a quadrant and the table's rounding: on a grey sun of
+    2 x 2 texels beside a face's edge and one texel at a cube corner
+    (res 32), its relative spread over 2^18 samples is < 3 % (drawn
+    uniformly inside a texel it follows the ramps of the bilinear tent:
+    ~50 %).  The density :meth:`EnvSampler.pdf` gives a sampled direction
+    is the one :meth:`EnvSampler.sample` returned (up to the seams'
+    rounding), it integrates to 1 over the sphere, and the weights' mean
+    is the excess's integral (512^2 midpoint rule a face)."""
+    res = 32
+    src = np.full((6, res, res, 3), 0.2)
+    src[4, 0:2, 10:12] = 300.0                     # by face 4's top edge
+    src[0, 0, 0] = 150.0                           # a cube corner
+    es = cm.EnvSampler(src, L)
+    _, excess = es.split(cm._texels_dr(src, L))
+    cube = cm.CubeMap(np.array(excess, dtype=np.float64).T.reshape(6, res, res, 3), L)
+    n = 1 << 18
+    u = rng(22).random((3, n)).astype(np.float32)
+    d, p = es.sample(L.Float(u[0]), L.Float(u[1]), L.Float(u[2]))
+    w = np.array(cube.lookup(d))[0] / np.array(p)
+    assert w.std() / w.mean() < 0.03, w.std() / w.mean()
+    again = np.array(es.pdf(d))
+    assert np.mean(np.abs(again / np.array(p) - 1) > 1e-4) < 1e-4
+    M = 512
+    c = (np.arange(M) + 0.5) * (2.0 / M) - 1.0
+    tt, ss = np.meshgrid(c, c, indexing="ij")
+    jac = (2.0 / M) ** 2 * (1.0 + ss * ss + tt * tt) ** -1.5
+    total, ref = 0.0, 0.0
+    for f in range(6):
+        dd = cm.FACES[f, 0] + ss[..., None] * cm.FACES[f, 1] + tt[..., None] * cm.FACES[f, 2]
+        dd = (dd / np.linalg.norm(dd, axis=-1, keepdims=True)).reshape(-1, 3)
+        total += (np.array(es.pdf(arr(dd))) * jac.reshape(-1)).sum()
+        ref += (np.array(cube.lookup(arr(dd)))[0] * jac.reshape(-1)).sum()
+    assert abs(total - 1.0) < 1e-3, total
+    # the weights' mean is the excess's integral (the density is the true one)
+    assert abs(w.mean() - ref) < 4 * w.std() / math.sqrt(n) + 1e-3 * ref, (w.mean(), ref)

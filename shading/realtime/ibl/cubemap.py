@@ -96,6 +96,19 @@ MIP_RES_MIN = 2
 #: and 0 already removes the aliasing (LearnOpenGL's prefilter uses 0).
 FIS_LOD_BIAS = 0.0
 
+#: Largest filter of a filtered importance sample, as a fraction of the
+#: angular scale on which the lobe changes where it lies: a sample at chord
+#: c = |l - n| reads no coarser than FIS_FOOTPRINT_MAX (4 alpha^2 + c^2) / c
+#: (GGX's D(h) ~ 1 / (alpha^2 + theta_h^2)^2 changes by a factor e over
+#: about that, theta_l = 2 theta_h).  Křivánek & Colbert's footprint
+#: 1 / (N pdf) grows as the square of the distance in a narrow lobe's
+#: tails, where the lobe falls as its fourth power, and a box-filtered read
+#: there weighs the far side of the footprint like the near one: under the
+#: bench's sky near the zenith, levels 1-5 (alpha 0.006-0.017) came out
+#: 0.05-0.2 % too bright at 256 samples, within 0.04 % with the cap (the
+#: split sum's own error at roughness 0.1 there is 0.3 %).
+FIS_FOOTPRINT_MAX = 0.25
+
 #: Floor of the sample pdf in the FIS footprint 1/(N pdf): pdfs of GGX
 #: reflection samples with n.l > 0 are >= 1/(4 pi) > 1e-30, so only
 #: directions that get zero weight anyway reach it.
@@ -158,11 +171,10 @@ EXCESS_MEAN = 1.0
 #: precompute a doubling; more ``samples`` buy the same.
 ENV_SAMPLE_FRACTION = 1.0
 
-#: Entries of the environment sampler's table: texel j holds
-#: round-down-consistent count_j of them (its exact pmf count_j / size), so
-#: a sample is one gather; texels below 1 / size of the power are left to
-#: the GGX samples.
-ENV_TABLE_SIZE = 1 << 16
+#: Entries of the environment sampler's table: quadrant q holds count_q
+#: of them (its exact pmf count_q / size), so a sample is one gather;
+#: quadrants below 1 / size of the power are left to the GGX samples.
+ENV_TABLE_SIZE = 1 << 18
 
 #: Salt of the prefilter's per-texel rotations of its point set, and the
 #: alpha above which a level's texels rotate it (see _prefilter_texels);
@@ -685,24 +697,36 @@ class _IrradianceOp(dr.CustomOp):
 #: 128^2 (0.06 % from a 512^2 source), whatever the samples.
 SOURCE_SUPERSAMPLE = 4
 
+#: The source cube of a prefiltered map at this many times its face
+#: resolution (:func:`prefilter_map`'s default source_res; level 0, the
+#: mirror, is then the source's box mip at res).  A narrow level reads the
+#: source's bilinear reconstruction, whose blur (a texel's box and the
+#: bilinear tent) lowers a sun's peak and spreads its tails as the square
+#: of the texel: against Karis' integral over the true environment (a fine
+#: quadrature) at alpha 0.01, -0.35 to -0.50 % on the bench's sun at res
+#: 128 and -0.09 to -0.13 % at 256; +0.8 to +1.7 % in its tails 10 degrees
+#: away at 128, +0.2 to +0.4 % at 256.
+SOURCE_RES_FACTOR = 2
 
-def _subtexel_points(res, k):
+
+def _subtexel_points(res, k, m):
     """k x k points a texel of a res^2 cube, at the centres of a regular
     grid in face coordinates, texel by texel (face, row, column; the
-    texel's points consecutive, row-major): (numpy (6 res^2 k^2, 3) unit
-    directions, their solid-angle weights (1 + s^2 + t^2)^(-3/2)
-    normalised to sum to 1 over each texel)."""
-    sub = (np.arange(k) + 0.5) / k
-    cell = 2.0 / res
-    t = (np.arange(res) * cell - 1.0)[:, None] + sub[None, :] * cell     # (res, k)
-    tt = np.broadcast_to(t[:, None, :, None], (res, res, k, k))
-    ss = np.broadcast_to(t[None, :, None, :], (res, res, k, k))
-    w = (1.0 + ss * ss + tt * tt) ** -1.5
-    w = w / w.sum(axis=(2, 3), keepdims=True)
-    d = (FACES[:, None, None, None, None, 0, :] + ss[None, ..., None] * FACES[:, None, None, None, None, 1, :]
-         + tt[None, ..., None] * FACES[:, None, None, None, None, 2, :])
-    d = (d / np.linalg.norm(d, axis=-1, keepdims=True)).reshape(-1, 3)
-    return d, np.broadcast_to(w[None], (6, res, res, k, k)).reshape(-1)
+    texel's points consecutive, row-major): (Array3f unit directions,
+    Float solid-angle weights (1 + s^2 + t^2)^(-3/2)), made in Dr.Jit (in
+    numpy the 6 x 256^2 x 16 points of a default source took 1.5 s)."""
+    r, k = int(res), int(k)
+    idx = dr.arange(m.UInt32, 6 * r * r * k * k)
+    texel, sub = idx // (k * k), idx % (k * k)
+    face, rem = texel // (r * r), texel % (r * r)
+    s = (m.Float(rem % r) + (m.Float(sub % k) + 0.5) / k) * (2.0 / r) - 1.0
+    t = (m.Float(rem // r) + (m.Float(sub // k) + 0.5) / k) * (2.0 / r) - 1.0
+    g = [dr.gather(m.Float, a, face) for a in _face_axes(m)]  # in bounds: face < 6
+    major = [dr.gather(m.Float, a, face) for a in _face_majors(m)]  # in bounds: face < 6
+    d = m.Array3f(major[0] + s * g[0] + t * g[3], major[1] + s * g[1] + t * g[4],
+                  major[2] + s * g[2] + t * g[5])
+    q = 1.0 + s * s + t * t
+    return dr.normalize(d), 1.0 / (q * dr.sqrt(q))
 
 
 def source_texels(radiance, res, m, supersample=SOURCE_SUPERSAMPLE):
@@ -711,11 +735,10 @@ def source_texels(radiance, res, m, supersample=SOURCE_SUPERSAMPLE):
     face coordinates, weighted by their solid angle (1 + s^2 + t^2)^(-3/2);
     differentiable in what ``radiance`` returns."""
     k = int(supersample)
-    d, wts = _subtexel_points(res, k)
-    dirs = m.Array3f(*(m.Float(d[:, i].astype(np.float32)) for i in range(3)))
-    val = m.Array3f(radiance(dirs)) * m.Float(wts.astype(np.float32))
-    dr.eval(val)            # once: block_sum would evaluate each channel anew
-    return dr.block_sum(val, k * k)
+    dirs, wts = _subtexel_points(res, k, m)
+    val = m.Array3f(radiance(dirs)) * wts
+    dr.eval(val, wts)       # once: block_sum would evaluate each channel anew
+    return dr.block_sum(val, k * k) / dr.block_sum(wts, k * k)
 
 
 def _texels_dr(texels, m):
@@ -744,6 +767,10 @@ class PrefilteredMap:
         self.levels = self._stack.levels
         self.res = self._stack.res
         self.alphas = level_alphas(len(levels), self.res[0])
+        a2 = self.alphas ** 2
+        # level 2's place on the first segment's axis (alpha^2 from the
+        # mirror's to level 1's): the quadratic's third node
+        self._tau = float((a2[2] - a2[0]) / (a2[1] - a2[0])) if len(a2) > 2 else None
         self.roughness = np.sqrt(self.alphas)
         self.roughness[0] = 0.0
 
@@ -769,7 +796,7 @@ class PrefilteredMap:
         r = bounds.clamp(m.Float(roughness) + dr.zeros(m.Float, dr.width(d)), 0.0, 1.0)
         x = bounds.clamp(level_of_alpha(pbr.alpha_from_roughness(r), self.alphas), 0.0, n - 1.0)
         k0 = dr.minimum(dr.floor(x), max(n - 2, 0))
-        weights = level_weights(x - k0, k0, n)
+        weights = level_weights(x - k0, k0, n, self._tau)
         k0 = m.UInt32(k0)                                      # x in [0, n - 1]: k0 <= n - 2
         out = m.Array3f(0.0)
         for i, w in zip((-1, 0, 1, 2), weights):
@@ -780,10 +807,16 @@ class PrefilteredMap:
         return dr.maximum(out, 0.0)
 
 
-def level_weights(t, k0, n):
+def level_weights(t, k0, n, tau=None):
     """Weights of levels k0 - 1 .. k0 + 2 for a lookup at the continuous
     level index k0 + t (t in [0, 1]): from the mirror to level 1 (k0 = 0)
-    linear (in alpha^2: level_of_alpha); between the log-spaced levels
+    in alpha^2 (level_of_alpha: t = (alpha^2 - alpha_0^2) / (alpha_1^2 -
+    alpha_0^2)), by the quadratic through the mirror, level 1 and level 2
+    (at t = ``tau``; linear when tau is None or n < 3): under the bench's
+    sun, at roughness 0.05 and 40 degrees (t = 0.16, the sun 10 degrees
+    away in the GGX tails), the line was 1.1 % low with levels within
+    0.3 % of their own exact values, the quadratic 0.07 % high (the tail
+    grows more slowly than alpha^2 toward level 2); between the log-spaced levels
     Catmull-Rom in log alpha (Catmull & Rom 1974: the cubic through the
     two levels with tangents (p_{k+1} - p_{k-1}) / 2).  The outer level
     missing at the rough end (k0 = n - 2) is extrapolated by the quadratic
@@ -808,8 +841,19 @@ def level_weights(t, k0, n):
     f1, f2 = w1 + 2.0 * w0, w2 - w0
     # p_{k0+2} = 3 p_{k0+1} - 3 p_{k0} + p_{k0-1}
     l0, l1, l2 = w0 + w3, w1 - 3.0 * w3, w2 + 3.0 * w3
-    linear = (k0 < 0.5) | (first & last)  # mirror to level 1, or two log levels
+    mirror = k0 < 0.5                     # mirror to level 1
+    linear = (mirror & (tau is None or n < 3)) | (first & last)   # or two log levels
     zero = 0.0 * t
+    if tau is not None and n >= 3:
+        # Lagrange weights of the nodes t = 0, 1, tau (levels 0, 1, 2)
+        q0 = (t - 1.0) * (t - tau) / tau
+        q1 = t * (t - tau) / (1.0 - tau)
+        q2 = t * (t - 1.0) / (tau * (tau - 1.0))
+        w1 = dr.select(mirror, q0, w1)
+        w2 = dr.select(mirror, q1, w2)
+        w3 = dr.select(mirror, q2, w3)
+        w0 = dr.select(mirror, zero, w0)
+        first = first & ~mirror
     w0 = dr.select(linear | first, zero, dr.select(last, l0, w0))
     w1 = dr.select(linear, 1.0 - t, dr.select(first, f1, dr.select(last, l1, w1)))
     w2 = dr.select(linear, t, dr.select(first, f2, dr.select(last, l2, w2)))
@@ -843,13 +887,17 @@ def prefilter_map(radiance, res=128, levels=None, samples=64, source_res=None, f
       (Hammersley, rotated per texel above ROTATE_ALPHA_MIN), each a
       trilinear read of L_c's mip chain at Křivánek & Colbert's lod =
       max(0.5 log2(Ω_s / Ω_p) + lod_bias, 0), Ω_s = 1 / (samples pdf),
-      Ω_p = 4 pi / (6 source_res^2).  L_x by multiple importance sampling
+      Ω_p = 4 pi / (6 source_res^2), capped where the lobe changes
+      faster than the footprint (FIS_FOOTPRINT_MAX).  L_x by multiple
+      importance sampling
       (Veach 1997, Sec. 9.2, power heuristic) of the same GGX samples and
       ENV_SAMPLE_FRACTION environment samples per GGX sample in proportion
-      to L_x's power, both reading its mip 0 (a filtered read of a sun
+      to L_x as lookups reconstruct it (bilinear patches, :class:`EnvSampler`),
+      both reading its mip 0 (a filtered read of a sun
       would count it where the environment samples count it too), over
       the same denominator Σ (n.l_i).
-    Level 0 is the source cube itself when source_res == res.
+    Level 0 is the source cube's box mip at res when source_res is res
+    times a power of 2 (the source itself at source_res == res).
 
     Args:
         radiance: callable, Array3f of unit directions -> Array3f RGB.
@@ -857,7 +905,7 @@ def prefilter_map(radiance, res=128, levels=None, samples=64, source_res=None, f
         levels: level count (>= 1; default :func:`default_levels`).
         samples: GGX samples per texel of level 1 (more on rougher levels).
         source_res: face resolution of the radiance cube map sampled from
-            ``radiance`` (default res; each texel the mean of
+            ``radiance`` (default SOURCE_RES_FACTOR x res; each texel the mean of
             SOURCE_SUPERSAMPLE^2 points: :func:`source_texels`), with its
             box mip chain.
         fis: filtered importance sampling; False reads mip 0 only (plain
@@ -873,7 +921,7 @@ def prefilter_map(radiance, res=128, levels=None, samples=64, source_res=None, f
     samples = int(samples)
     if levels < 1 or samples < 1:
         raise ValueError(f"prefilter_map: levels and samples must be >= 1, got {levels}, {samples}")
-    source_res = int(source_res or res)
+    source_res = int(source_res or SOURCE_RES_FACTOR * res)
     base = CubeMap.from_radiance(radiance, source_res, m, SOURCE_SUPERSAMPLE)
     params = dict(res=res, levels=levels, samples=samples, source_res=source_res,
                   fis=bool(fis), lod_bias=float(lod_bias), env_samples=bool(env_samples),
@@ -892,7 +940,7 @@ def prefilter_map(radiance, res=128, levels=None, samples=64, source_res=None, f
 
 class EnvSampler:
     """The bright excess of a source cube and directions in proportion to
-    its power.
+    its bilinear reconstruction.
 
     Split: texel j of luminance y_j keeps L_j min(1, tau / y_j) in the
     remainder and gives L_j (1 - min(1, tau / y_j)) to the excess, tau =
@@ -900,33 +948,48 @@ class EnvSampler:
     per-texel scale, made from the primal: linear in the texels, so a
     gradient path splits as the primal does).
 
-    Sampling: a table of ENV_TABLE_SIZE entries, texel j owning the entries
-    whose centre falls in its interval of the excess power's CDF (power =
-    the excess's bilinear reconstruction's luminance over the texel x solid
-    angle: :func:`_bilinear_power`), so pmf_j = count_j / size exactly (a
-    texel of the excess that would own no entry is given back to the
-    remainder); uniform in face coordinates inside the texel; one gather a
-    sample.  The density of a direction is its texel's pmf_j over the
-    texel's solid angle there:
-    pdf_omega = pmf_j (1 + s^2 + t^2)^(3/2) / (2 / res)^2.  ``empty``: no
-    excess (constant or dark environments, or excess_mean = inf)."""
+    Sampling follows the excess as lookups read it, the bilinear
+    reconstruction of its luminance (with the seams' border taps, as
+    :class:`CubeMap` reads it).  Each texel is cut into 2 x 2 quadrants,
+    on each of which that reconstruction is one bilinear patch in face
+    coordinates (its corners: :func:`_quadrant_corners`).  A table of
+    ENV_TABLE_SIZE entries holds the quadrants, quadrant q owning the
+    entries whose centre falls in its interval of the CDF of power_q =
+    the patch's mean x the quadrant's solid angle, so pmf_q = count_q /
+    size exactly; inside the quadrant the sample follows the patch
+    (the linear marginal in s, then the linear conditional in t, each by
+    inversion).  The density of a direction is then
+    pdf_omega = pmf_q b(x, y) / (mean_q A_q) (1 + s^2 + t^2)^(3/2), b the
+    patch, mean_q its mean, A_q = 1 / res^2 the quadrant's area in face
+    coordinates: L_x / pdf varies only with the solid angle's Jacobian
+    over a quadrant.  Drawn uniformly inside whole texels, a sun's
+    bilinear ramps made the samples' weights vary by the ramp's range: on
+    a rough level (alpha 0.45) beside the bench sky's small sun, where the
+    excess is 88 % of the value, 0.8 % noise per texel at 1024 samples,
+    0.08 % drawn by the patches.  A texel of the excess
+    whose quadrants own no entry goes back to the remainder; a quadrant
+    without entries is left to the GGX samples (pdf 0: their MIS weight
+    is 1 there).  ``empty``: no excess (constant or dark environments, or
+    excess_mean = inf)."""
 
     def __init__(self, texels, module, excess_mean=EXCESS_MEAN):
         m = self.module = module
         t = np.nan_to_num(np.asarray(texels, dtype=np.float64), nan=0.0, posinf=0.0, neginf=0.0)
         self.res = r = t.shape[1]
         lum = np.maximum(t @ np.array(pbr.LUMINANCE_RGB), 0.0)
-        omega = texel_solid_angles_np(r)
-        tau = float(excess_mean) * float((lum * omega).sum() / (4.0 * math.pi))
+        omega_q = texel_solid_angles_np(2 * r).reshape(-1)
+        tau = float(excess_mean) * float((lum * texel_solid_angles_np(r)).sum() / (4.0 * math.pi))
         keep = np.where(lum > tau, tau / np.maximum(lum, 1e-300), 1.0) if tau > 0 \
             else np.ones_like(lum)
-        # the CDF runs along each face's Morton (Z-order) curve, so that
-        # samples stratified in the table's entries are stratified in 2-D
-        # over a bright region, not along its rows only
-        order = _morton_order(r)
+        # the CDF runs along each face's Morton (Z-order) curve of
+        # quadrants, so that samples stratified in the table's entries are
+        # stratified in 2-D over a bright region, not along its rows only
+        order = _morton_order(2 * r)
         centres = (np.arange(ENV_TABLE_SIZE) + 0.5) / ENV_TABLE_SIZE
+        total = 0.0
         for _ in range(4):
-            power = _bilinear_power(lum * (1.0 - keep), omega, m).reshape(-1)
+            corners = _quadrant_corners(lum * (1.0 - keep))
+            power = corners_mean(corners).reshape(-1) * omega_q
             total = power.sum()
             if not total > 0:
                 break
@@ -938,7 +1001,8 @@ class EnvSampler:
             # remainder, which the GGX samples read filtered: read at mip 0
             # by them alone, the sky's faint excess beside a small sun was
             # 2-10 % noise on the rough levels (the bench's sky map)
-            orphan = (counts.reshape(keep.shape) == 0) & (keep < 1.0)
+            per_texel = counts.reshape(6, r, 2, r, 2).sum(axis=(2, 4))
+            orphan = (per_texel == 0) & (keep < 1.0)
             if not orphan.any():
                 break
             keep = np.where(orphan, 1.0, keep)
@@ -947,74 +1011,118 @@ class EnvSampler:
         self.empty = not total > 0
         if self.empty:
             table = np.zeros(ENV_TABLE_SIZE, dtype=np.int64)
-            counts = np.bincount(table, minlength=lum.size)
+            counts = np.zeros(6 * 4 * r * r, dtype=np.int64)
+            corners = np.zeros((6, 2 * r + 1, 2 * r + 1))
         self._table = m.UInt32(table.astype(np.uint32))
         self._pmf = m.Float((counts / ENV_TABLE_SIZE).astype(np.float32))
+        self._corners = m.Float(corners.reshape(-1).astype(np.float32))
 
     def split(self, texels):
         """(remainder, excess) of an Array3f of the cube's texels (texel
         order), linear in them."""
         return texels * self._keep, texels * (1.0 - self._keep)
 
+    def _patch(self, q):
+        """The four corners (c00, c01, c10, c11: (row, column) offsets) of
+        quadrant q's bilinear patch (UInt32 q < 6 (2 res)^2)."""
+        m, n = self.module, 2 * self.res
+        face, rem = q // (n * n), q % (n * n)
+        base = (face * (n + 1) + rem // n) * (n + 1) + rem % n
+        # in bounds: base indexes a corner of quadrant q < 6 n^2 in the
+        # (6, n + 1, n + 1) corner grid, the other three lie beside it
+        return [dr.gather(m.Float, self._corners, base + o) for o in (0, 1, n + 1, n + 2)]
+
     def sample(self, u, v, w):
         """Directions (unit Array3f) and their densities (1/sr) from three
         uniform Floats in [0, 1)."""
-        m, r = self.module, self.res
+        m, n = self.module, 2 * self.res
         e = bounds.cell(u * ENV_TABLE_SIZE, ENV_TABLE_SIZE)
-        j = dr.gather(m.UInt32, self._table, e)            # in bounds: e < ENV_TABLE_SIZE
-        face, rem = j // (r * r), j % (r * r)
-        row, col = rem // r, rem % r
+        q = dr.gather(m.UInt32, self._table, e)            # in bounds: e < ENV_TABLE_SIZE
+        face, rem = q // (n * n), q % (n * n)
+        row, col = rem // n, rem % n
+        c00, c01, c10, c11 = self._patch(q)
         v, w = (bounds.clamp(bounds.finite(x), 0.0, 1.0) for x in (v, w))   # NaN: the corner
-        s = 2.0 * (m.Float(col) + v) / r - 1.0
-        t = 2.0 * (m.Float(row) + w) / r - 1.0
+        x = _sample_linear(c00 + c10, c01 + c11, v)
+        y = _sample_linear(dr.lerp(c00, c01, x), dr.lerp(c10, c11, x), w)
+        s = 2.0 * (m.Float(col) + x) / n - 1.0
+        t = 2.0 * (m.Float(row) + y) / n - 1.0
         g = [dr.gather(m.Float, a, face) for a in _face_axes(m)]  # in bounds: face < 6
         major = [dr.gather(m.Float, a, face) for a in _face_majors(m)]  # in bounds: face < 6
         d = m.Array3f(major[0] + s * g[0] + t * g[3], major[1] + s * g[1] + t * g[4],
                       major[2] + s * g[2] + t * g[5])
-        pmf = dr.gather(m.Float, self._pmf, j)             # in bounds: j < 6 r^2 (the table's)
-        return dr.normalize(d), self._density(pmf, s, t)
+        pmf = dr.gather(m.Float, self._pmf, q)             # in bounds: q < 6 n^2 (the table's)
+        return dr.normalize(d), self._density(pmf, (c00, c01, c10, c11), x, y, s, t)
 
     def pdf(self, d):
         """The density (1/sr) with which :meth:`sample` draws unit
         directions d (0 for zero or non-finite d)."""
-        m, r = self.module, self.res
+        m, n = self.module, 2 * self.res
         ok = bounds.all_finite(d) & (dr.maximum(dr.maximum(dr.abs(d.x), dr.abs(d.y)),
                                                 dr.abs(d.z)) > 0)
         d = dr.select(ok, d, m.Array3f(0.0, 0.0, 1.0))
         face, s, t = face_coords(d)
-        col = bounds.cell(0.5 * (s + 1.0) * r, r)
-        row = bounds.cell(0.5 * (t + 1.0) * r, r)
-        # in bounds: face < 6, row and col < r
-        p = dr.gather(m.Float, self._pmf, (face * r + row) * r + col, ok)
-        return dr.select(ok, self._density(p, s, t), 0.0)
+        fx = bounds.clamp(0.5 * (s + 1.0) * n, 0.0, float(n))
+        fy = bounds.clamp(0.5 * (t + 1.0) * n, 0.0, float(n))
+        col, row = bounds.cell(fx, n), bounds.cell(fy, n)
+        q = (face * n + row) * n + col                     # face < 6, row and col < n
+        p = dr.gather(m.Float, self._pmf, q, ok)           # in bounds: q < 6 n^2
+        corners = self._patch(dr.select(ok, q, 0))
+        x, y = fx - m.Float(col), fy - m.Float(row)
+        return dr.select(ok, self._density(p, corners, x, y, s, t), 0.0)
 
-    def _density(self, pmf, s, t):
+    def _density(self, pmf, corners, x, y, s, t):
+        c00, c01, c10, c11 = corners
+        mean = 0.25 * (c00 + c01 + c10 + c11)
+        b = dr.lerp(dr.lerp(c00, c01, x), dr.lerp(c10, c11, x), y)
         q = 1.0 + s * s + t * t
-        return pmf * q * dr.sqrt(q) * (0.25 * self.res * self.res)
+        p = pmf * b / dr.maximum(mean, WEIGHT_SUM_MIN) * q * dr.sqrt(q) * float(self.res ** 2)
+        return dr.select(mean > 0, p, 0.0)
 
 
-#: Sub-texel points a side over which _bilinear_power averages a texel.
-SPREAD_SUB = 4
+def _sample_linear(a0, a1, u):
+    """x in [0, 1] with density proportional to (1 - x) a0 + x a1 (a0, a1
+    >= 0) by inversion of its CDF, u uniform in [0, 1]: x = u (a0 + a1) /
+    (a0 + sqrt(a0^2 + u (a1^2 - a0^2))), the root of the quadratic without
+    cancellation; uniform where a0 = a1 = 0."""
+    den = a0 + dr.sqrt(dr.maximum(dr.lerp(a0 * a0, a1 * a1, u), 0.0))
+    x = dr.select(den > 0, u * (a0 + a1) / dr.maximum(den, WEIGHT_SUM_MIN), u)
+    return bounds.clamp(x, 0.0, 1.0)
 
 
-def _bilinear_power(excess, omega, m):
-    """The power that lookups read in each texel (numpy (6, r, r)) of an
-    excess of luminance ``excess`` (numpy (6, r, r)): its bilinear
-    reconstruction (with the seams' border taps, as :class:`CubeMap`
-    reads it) averaged over SPREAD_SUB^2 points of the texel, times the
-    texel's solid angle.  A texel's sample reaches the texels around it
-    (its tent), across a face's edge too; the environment samples then
-    reach all of the excess that the lookups read.  Drawn on the excess's
-    own texels only, they missed what bilinear reads spread around a sun a
-    texel or two wide (both benches' suns lie near a face's edge), the GGX
-    samples alone found it rarely, and the rough levels came out 1.5-2.4 %
-    low beside the sky's small sun (alpha 0.6, 1024 samples)."""
-    r = excess.shape[1]
-    cube = CubeMap(np.repeat(np.asarray(excess, dtype=np.float64)[..., None], 3, axis=-1), m)
-    d, _ = _subtexel_points(r, SPREAD_SUB)
-    v = cube.lookup(m.Array3f(*(m.Float(d[:, i].astype(np.float32)) for i in range(3))))
-    mean = np.array(v[0], dtype=np.float64).reshape(6, r, r, -1).mean(axis=-1)
-    return np.maximum(mean, 0.0) * omega
+def _quadrant_corners(values):
+    """The bilinear reconstruction of a cube's scalar texels (numpy (6, r,
+    r); with the seams' border taps, as :class:`CubeMap` reads it) at the
+    corners of every quadrant (half a texel a side): numpy (6, 2r + 1,
+    2r + 1), node (a, b) at face coordinates (b / r - 1, a / r - 1).  A
+    texel centre holds its own value, an edge's midpoint the mean of the
+    two texels beside it, a texel corner the mean of four (border texels
+    at the face's edges); on each quadrant the reconstruction is the
+    bilinear patch of its four corners."""
+    r = values.shape[1]
+    idx, wts = _pad_taps(int(r))
+    flat = np.asarray(values, dtype=np.float64).reshape(-1)
+    padded = np.einsum("pk,pk->p", wts, flat[idx]).reshape(6, r + 2, r + 2)
+
+    def interleave(a, axis):
+        mids = 0.5 * (np.take(a, range(0, r + 1), axis) + np.take(a, range(1, r + 2), axis))
+        inner = np.take(a, range(1, r + 1), axis)
+        shape = list(a.shape)
+        shape[axis] = 2 * r + 1
+        out = np.empty(shape)
+        sl = [slice(None)] * a.ndim
+        sl[axis] = slice(0, None, 2)
+        out[tuple(sl)] = mids
+        sl[axis] = slice(1, None, 2)
+        out[tuple(sl)] = inner
+        return out
+    return interleave(interleave(padded, 2), 1)
+
+
+def corners_mean(corners):
+    """Mean of each quadrant's bilinear patch, numpy (6, 2r, 2r), from
+    :func:`_quadrant_corners`'s grid."""
+    c = corners
+    return 0.25 * (c[:, :-1, :-1] + c[:, :-1, 1:] + c[:, 1:, :-1] + c[:, 1:, 1:])
 
 
 @functools.lru_cache(maxsize=None)
@@ -1100,9 +1208,10 @@ def _prefilter_chunks(m, texels, params, sampler, only=None, stacks=None):
         ids = np.arange(6 * r_k * r_k) if only is None else np.asarray(only[k], dtype=np.int64)
         if ids.size == 0:
             continue
-        if k == 0 and src_res == res:
-            # in bounds: ids index the source cube's own 6 res^2 texels
-            yield k, ids, dr.gather(m.Array3f, texels, m.UInt32(ids.astype(np.uint32)))
+        if k == 0 and _mirror_mip(params) is not None:
+            mirror = mip_chain_dr(texels, src_res, m, res_min=res)[_mirror_mip(params)]
+            # in bounds: ids index the mirror's own 6 res^2 texels
+            yield k, ids, dr.gather(m.Array3f, mirror, m.UInt32(ids.astype(np.uint32)))
             continue
         n_k = level_samples(samples, res, alpha) if k else samples
         n_e = 0 if bright is None else max(int(round(ENV_SAMPLE_FRACTION * n_k)), 1)
@@ -1121,6 +1230,17 @@ def _prefilter_chunks(m, texels, params, sampler, only=None, stacks=None):
                 num += _prefilter_env_texels(m, nd, float(alpha), n_k, n_e, sampler, bright,
                                              tid, level=k) * (n_k / n_e)
             yield k, sel, num / dr.maximum(den, WEIGHT_SUM_MIN)
+
+
+def _mirror_mip(params):
+    """j where level 0 is the source's box mip j (source_res = res 2^j),
+    else None (level 0 is then prefiltered at ALPHA_MIN)."""
+    src, res = int(params["source_res"]), int(params["res"])
+    j = 0
+    while src > res and src % 2 == 0:
+        src //= 2
+        j += 1
+    return j if src == res else None
 
 
 def _prefilter_levels(m, texels, params, sampler):
@@ -1177,7 +1297,7 @@ class _PrefilterOp(dr.CustomOp):
         source.data = leaves[0]
         if bright is not None:
             bright.data = leaves[1]
-        g_mirror = np.zeros((dr.width(self.texels), 3))
+        g_level0 = np.zeros((6 * p["res"] ** 2, 3))
         with dr.resume_grad():
             for leaf in leaves:
                 dr.enable_grad(leaf)
@@ -1186,12 +1306,17 @@ class _PrefilterOp(dr.CustomOp):
                                                   stacks=(source, bright)):
                 # in bounds: ids are texels of level k (from its adjoint's length)
                 g = dr.gather(m.Array3f, dr.detach(grads[k]), m.UInt32(ids.astype(np.uint32)))
-                if k == 0 and p["source_res"] == p["res"]:
-                    np.add.at(g_mirror, ids, np.array(g, dtype=np.float64).T)   # the source itself
+                if k == 0 and _mirror_mip(p) is not None:
+                    np.add.at(g_level0, ids, np.array(g, dtype=np.float64).T)   # the source's mip
                     continue
                 loss += dr.sum(dr.dot(part, g))
             dr.backward_from(loss, flags=dr.ADFlag.Default | dr.ADFlag.AllowNoGrad)
         g_leaves = [np.array(dr.grad(leaf), dtype=np.float64) for leaf in leaves]
+        g_mirror = g_level0
+        for _ in range(_mirror_mip(p) or 0):   # a box mip's adjoint: a quarter to each child
+            r = int(round(math.sqrt(g_mirror.shape[0] / 6)))
+            g_mirror = np.repeat(np.repeat(g_mirror.reshape(6, r, 1, r, 1, 3), 2, axis=2), 2,
+                                 axis=4).reshape(-1, 3) * 0.25
         g = _source_stacks_transposed(g_leaves[0], g_leaves[1] if bright is not None else None,
                                       p, pm.sampler, len(source.res)) + g_mirror
         self.set_grad_in("texels", m.Array3f(*(m.Float(g[:, c].astype(np.float32))
@@ -1282,7 +1407,12 @@ def _prefilter_texels(m, normals, alpha, samples, u1, u2, source, lod_bias, omeg
     l = to_world(l_local, n)
     # Density of l: G1(v) D(h) / (4 cos theta_v) = D(h) / 4 at v = n.
     pdf = microfacet.pdf_vndf_reflect_ggx(up, l_local, alpha, alpha)
-    lod = bounds.clamp(fis_lod(pdf, samples, omega_p, lod_bias), 0.0, n_mips - 1.0)
+    lod = fis_lod(pdf, samples, omega_p, lod_bias)
+    if FIS_FOOTPRINT_MAX is not None:
+        chord = dr.sqrt(dr.maximum(2.0 * (1.0 - l_local.z), 0.0))
+        scale = (4.0 * alpha * alpha + chord * chord) / dr.maximum(chord, 1e-12)
+        lod = dr.minimum(lod, dr.log2(FIS_FOOTPRINT_MAX * scale / math.sqrt(omega_p)))
+    lod = bounds.clamp(lod, 0.0, n_mips - 1.0)
     l0 = dr.minimum(dr.floor(lod), max(n_mips - 2, 0))
     lt = lod - l0
     l0 = m.UInt32(l0)

@@ -51,14 +51,21 @@ quadratic mapping and GGX samples alone, 66 / 37 of 132 cells (sun / sky,
 metal; median 1.8 % / 5.5 %, largest 28 % / 50 %); with the levels of
 shading.realtime.ibl.cubemap (the mirror and 21 levels at a constant
 alpha ratio, each at its own resolution, read by Catmull-Rom in log
-alpha; the bright excess found by environment samples over the texels
-its bilinear reads cover; source texels averaged over 4 x 4 points), at
-prefilter_samples 256: 119 / 118 (median 0.09 % / 0.24 %, largest
-3.5 % / 3.5 %; 10 / 6 cells undecidable), at the default 64: 118 / 100;
-dielectric 132 and 129 of 132 (sun, sky; 129 and 120 at 64).  What remains under the sun is the narrow lobes facing its
-edge at res 128 (roughness 0.05 at 40 degrees, 0.1 at 50 and 60) and
-0.15 % at (0.9, 0 degrees) against 0.10 % allowed; cells whose own error
-is below the measurement's noise cannot be decided.
+alpha, from the mirror to level 1 by a quadratic in alpha^2; a source at
+twice the resolution; the bright excess found by environment samples
+drawn inside each quadrant of a texel in proportion to its bilinear
+patch; filtered reads capped where the lobe changes faster than the
+footprint), at prefilter_samples 1024: 122 / 125 of 132 (median 0.05 % /
+0.04 %, largest 1.3 % / 1.2 %; 10 / 6 cells undecidable), at deferred's
+defaults (128, 64): 115 / 114; dielectric 132 and 132 of 132 (sun, sky;
+129 and 128 at the defaults).  Before the in-texel sampling and the
+source at twice the resolution (256 samples): 119 / 118.  What remains
+are cells whose own error is 0.1-2 % and the levels' a tenth of it
+within a few hundredths of a percent: under the sun roughness 0.05 at
+20 and 30 degrees (0.03 % against 0.013 %, 0.07 % against 0.066 %) and
+0.7 at 50 degrees facing the sun (0.20 % against 0.19 %), under the sky
+0.05 at 30 degrees (0.010 % against 0.0097 %); cells whose own error is
+below the measurement's noise cannot be decided.
 White dielectric: > 5 % in 52 (sun) / 55 (sky) cells, from 30-50 degrees
 on at roughness <= 0.5 to 80-85 degrees at 0.8-1; > 20 % in 24 / 32
 cells, mostly at 75-89 degrees.  SH order 2 rings to -1.8 % of the
@@ -103,11 +110,14 @@ SS_SAMPLES = {"full": 1 << 18, "quick": 1 << 16, "tiny": 1 << 12}
 SS_EXACT_SAMPLES = {"full": 1 << 20, "quick": 1 << 18, "tiny": 1 << 12}
 #: The split-sum map's prefiltered map (prefilter_res, prefilter_samples):
 #: deferred's settings at their best, not its defaults (128, 64: see the
-#: report's note), since the map shows the method's own error.
-SS_PREFILTER = {"full": (128, 256), "quick": (128, 256), "tiny": (32, 16)}
-#: deferred's default prefilter_samples, whose levels' error the map
-#: reports beside (not at tiny).
-SS_DEFAULT_SAMPLES = 64
+#: report's note), since the map shows the method's own error (1024
+#: samples: the narrow levels' point set is the same at every texel, so
+#: its quadrature error is a bias ~ 1/samples, 0.16 % at roughness 0.1
+#: under the sky at 256, 0.05 % at 1024; about a minute a map).
+SS_PREFILTER = {"full": (128, 1024), "quick": (128, 256), "tiny": (32, 16)}
+#: deferred's defaults (prefilter_res, prefilter_samples), whose levels'
+#: error the map reports beside (not at tiny).
+SS_DEFAULT = (128, 64)
 #: Irradiance map of the dielectric's diffuse term: deferred's default 32.
 SS_IRRADIANCE_RES = {"full": 32, "quick": 32, "tiny": 8}
 
@@ -331,11 +341,11 @@ def split_sum_map(mode: str = "quick", env: Env = "sun", material: str = "metal"
     samples = int(samples or SS_SAMPLES[mode])
     base_color, metallic = MATERIALS[material]
     res, pf_samples = SS_PREFILTER[mode]
-    pref = cubemap.prefilter_map(radiance, res=res, samples=pf_samples, like=mi.Float)
-    # deferred's default prefilter_samples beside it: the levels' error at
-    # the defaults, for the report's note
+    pref = _prefiltered(env, radiance, res, pf_samples)
+    # deferred's defaults beside it: the levels' error at the defaults, for
+    # the report's note
     pref_default = None if mode == "tiny" else \
-        cubemap.prefilter_map(radiance, res=res, samples=SS_DEFAULT_SAMPLES, like=mi.Float)
+        _prefiltered(env, radiance, SS_DEFAULT[0], SS_DEFAULT[1])
     n, t = _plane(radiance)
     irr = cubemap.irradiance_map(radiance, SS_IRRADIANCE_RES[mode], like=mi.Float)
     E_n = np.array(irr.lookup(mi.Array3f(*(mi.Float(float(c)) for c in n))),
@@ -371,10 +381,30 @@ def split_sum_map(mode: str = "quick", env: Env = "sun", material: str = "metal"
             "env": _env_name(env), "material": material, "roughness": list(roughness),
             "angles": list(angles), "error": err, "se": se, "split_sum": y_ss,
             "own_error": own, "level_error": level, "level_error_default": level_default,
-            "default_samples": SS_DEFAULT_SAMPLES, "level_se": level_se, "exact_samples": SS_EXACT_SAMPLES[mode],
+            "default_prefilter": SS_DEFAULT, "level_se": level_se, "exact_samples": SS_EXACT_SAMPLES[mode],
             "reference": y_ref, "samples": samples, "prefilter_res": res,
             "prefilter_samples": pf_samples, "irradiance_res": SS_IRRADIANCE_RES[mode],
             "plane_tangent": t.tolist()}
+
+
+_PREFILTERED = {}
+
+
+def _prefiltered(env, radiance, res, samples):
+    """deferred's prefiltered map of a named environment, made once per
+    (name, res, samples) in a process: the metal and dielectric maps of
+    an environment share it (callables are not cached)."""
+    import mitsuba as mi
+    from shading.realtime.ibl import cubemap
+    key = (env, int(res), int(samples)) if isinstance(env, str) else None
+    if key in _PREFILTERED:
+        return _PREFILTERED[key]
+    pref = cubemap.prefilter_map(radiance, res=res, samples=samples, like=mi.Float)
+    if key is not None:
+        for k in [k for k in _PREFILTERED if k[0] != env]:
+            del _PREFILTERED[k]             # one environment's maps at a time in memory
+        _PREFILTERED[key] = pref
+    return pref
 
 
 def level_verdicts(m: dict):
@@ -837,10 +867,10 @@ def report_section(maps: dict, out_dir: str) -> str:
                         100 * float(np.abs(level).max())))
             if np.isfinite(m.get("level_error_default", np.nan)).all():
                 ok_d, dec_d = level_verdicts(dict(m, level_error=m["level_error_default"]))
-                L.append("At deferred's default prefilter_samples (%d), the levels' error is "
-                         "within a tenth of the own in %d of %d cells (%d undecidable); median "
-                         "|levels'| %.2f %%, largest %.2f %%.\n"
-                         % (m["default_samples"], int(ok_d.sum()), ok_d.size,
+                L.append("At deferred's defaults (prefilter_res %d, %d samples), the levels' "
+                         "error is within a tenth of the own in %d of %d cells (%d undecidable); "
+                         "median |levels'| %.2f %%, largest %.2f %%.\n"
+                         % (*m["default_prefilter"], int(ok_d.sum()), ok_d.size,
                             int((~dec_d).sum()),
                             100 * float(np.median(np.abs(m["level_error_default"]))),
                             100 * float(np.abs(m["level_error_default"]).max())))

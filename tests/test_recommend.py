@@ -97,9 +97,20 @@ def env_result(mi, tmp_path_factory):
     from shading.tools import recommend as rec
     out = tmp_path_factory.mktemp("rec_env")
     cache = tmp_path_factory.mktemp("rec_cache")
-    res = shading.recommend(env_sphere_scene(mi), flip=TOL, resolution=RES, ref_spp=REF_SPP,
-                            out=str(out), progress=False, cache_dir=str(cache),
-                            max_ref_spp=MAX_REF_SPP, bench_results=NO_BENCH)
+    # The greedy deferred search stops at a step slower than path_ref's
+    # fastest candidate within tolerance (Search.bound), assuming a front's
+    # options are ordered by cost.  On this 32 x 24 frame they are not:
+    # gtao measured 0.010-0.020 s a frame and raytraced AO at 16 rays, one
+    # step up, 0.0075 s, while path_ref at 8 spp measured 0.015-0.043 s
+    # between runs on the same machine, so whether the walk reached the
+    # deferred winner was decided by timing noise (2 of 4 runs).  The tests
+    # here are about what is chosen and reported, not that bound: it is off.
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(rec.search.Search, "bound", lambda self: None)
+        res = shading.recommend(env_sphere_scene(mi), flip=TOL, resolution=RES,
+                                ref_spp=REF_SPP, out=str(out), progress=False,
+                                cache_dir=str(cache), max_ref_spp=MAX_REF_SPP,
+                                bench_results=NO_BENCH)
     return res, out, cache, rec
 
 

@@ -427,7 +427,7 @@ def test_prefilter_finds_a_small_suns_tails():
     assert worst < 0.04 and worst_plain > 0.1, (np.round(errors, 4), np.round(errors_plain, 4))
 
 
-@pytest.mark.parametrize("factor", [1, cm.SOURCE_RES_FACTOR])
+@pytest.mark.parametrize("factor", [1, 2])
 def test_prefilter_derivatives_are_the_frozen_estimators(factor):
     """prefilter_attached's derivatives (the custom adjoint: only the texels
     a lookup reads are computed again; the forward tangent: the prefilter of
@@ -435,8 +435,8 @@ def test_prefilter_derivatives_are_the_frozen_estimators(factor):
     its sampling (excess split, environment samples) frozen, on an
     environment with a bright excess: the estimator is then linear in the
     texels, so the differences are exact up to float rounding.  With the
-    source at res (the mirror is the source) and at the default factor
-    (the mirror is its box mip)."""
+    source at res (the mirror is the source) and at 2 res (the mirror is
+    its box mip)."""
     res = 16 * factor                                      # the source's resolution
     src = cm.CubeMap.from_radiance(smooth, res, L).texels.copy()
     src[4, 7:9, 7:9] *= 40.0                               # a bright patch: an excess

@@ -698,15 +698,17 @@ class _IrradianceOp(dr.CustomOp):
 SOURCE_SUPERSAMPLE = 4
 
 #: The source cube of a prefiltered map at this many times its face
-#: resolution (:func:`prefilter_map`'s default source_res; level 0, the
-#: mirror, is then the source's box mip at res).  A narrow level reads the
+#: resolution (:func:`prefilter_map`'s default source_res; at a power of 2
+#: level 0, the mirror, is the source's box mip at res).  1: a source at 2x
+#: made deferred's tests 1.6x slower (a frame's precompute, cold), for the
+#: accuracy below; pass source_res = 2 res for it.  A narrow level reads the
 #: source's bilinear reconstruction, whose blur (a texel's box and the
 #: bilinear tent) lowers a sun's peak and spreads its tails as the square
 #: of the texel: against Karis' integral over the true environment (a fine
 #: quadrature) at alpha 0.01, -0.35 to -0.50 % on the bench's sun at res
 #: 128 and -0.09 to -0.13 % at 256; +0.8 to +1.7 % in its tails 10 degrees
 #: away at 128, +0.2 to +0.4 % at 256.
-SOURCE_RES_FACTOR = 2
+SOURCE_RES_FACTOR = 1
 
 
 def _subtexel_points(res, k, m):

@@ -51,21 +51,21 @@ quadratic mapping and GGX samples alone, 66 / 37 of 132 cells (sun / sky,
 metal; median 1.8 % / 5.5 %, largest 28 % / 50 %); with the levels of
 shading.realtime.ibl.cubemap (the mirror and 21 levels at a constant
 alpha ratio, each at its own resolution, read by Catmull-Rom in log
-alpha, from the mirror to level 1 by a quadratic in alpha^2; a source at
-twice the resolution; the bright excess found by environment samples
+alpha, from the mirror to level 1 by a quadratic in alpha^2; the bright
+excess found by environment samples
 drawn inside each quadrant of a texel in proportion to its bilinear
 patch; filtered reads capped where the lobe changes faster than the
-footprint), at prefilter_samples 1024: 122 / 125 of 132 (median 0.05 % /
-0.04 %, largest 1.3 % / 1.2 %; 10 / 6 cells undecidable), at deferred's
-defaults (128, 64): 115 / 114; dielectric 132 and 132 of 132 (sun, sky;
-129 and 128 at the defaults).  Before the in-texel sampling and the
-source at twice the resolution (256 samples): 119 / 118.  What remains
-are cells whose own error is 0.1-2 % and the levels' a tenth of it
-within a few hundredths of a percent: under the sun roughness 0.05 at
-20 and 30 degrees (0.03 % against 0.013 %, 0.07 % against 0.066 %) and
-0.7 at 50 degrees facing the sun (0.20 % against 0.19 %), under the sky
-0.05 at 30 degrees (0.010 % against 0.0097 %); cells whose own error is
-below the measurement's noise cannot be decided.
+footprint), at prefilter_samples 1024: 123 / 125 of 132 (median 0.04 % /
+0.06 %, largest 2.2 % / 2.5 %; 10 / 6 cells undecidable), at deferred's
+defaults (128, 64): 118 / 114; dielectric 131 and 131 of 132 (sun, sky;
+129 and 126 at the defaults).  With a source at twice the resolution
+(source_res = 2 res, not deferred's default: 1.6x the cold precompute):
+122 / 125 and 132 / 132.  Before the in-texel sampling (256 samples):
+119 / 118.  What remains: narrow lobes by the sun (roughness 0.05 at 20,
+30 and 60 degrees, 0.1 at 50: the source's bilinear blur of the sun,
+-0.35 % at alpha 0.01 at res 128) and grazing views at 0.05 under the
+sky (89 degrees); cells whose own error is below the measurement's noise
+cannot be decided.
 White dielectric: > 5 % in 52 (sun) / 55 (sky) cells, from 30-50 degrees
 on at roughness <= 0.5 to 80-85 degrees at 0.8-1; > 20 % in 24 / 32
 cells, mostly at 75-89 degrees.  SH order 2 rings to -1.8 % of the

@@ -280,13 +280,17 @@ def test_prefilter_constant_is_constant():
 def test_level_layout():
     """The mirror, then alphas geometric from 0.4 texels (2 / res rad) to 1
     at a ratio near LEVEL_ALPHA_RATIO: 22 levels at res 128, alpha_1 =
-    0.00625; each level's face ceil(5 / alpha) texels, capped at res."""
+    0.00625; each level's face ceil(5 / alpha) texels, capped at res, at
+    least 48 and 3/8 res."""
     assert cm.default_levels(128) == 22
     a = cm.level_alphas(22, 128)
     assert a[0] == pytest.approx(1e-4) and a[1] == pytest.approx(0.8 / 128) and a[-1] == 1.0
     ratios = a[2:] / a[1:-1]
     assert np.allclose(ratios, ratios[0]) and 1.25 < ratios[0] <= cm.LEVEL_ALPHA_RATIO
     assert [cm.level_resolution(128, x) for x in (1e-4, 0.02, 0.05, 0.1, 1.0)] == [128, 128, 100, 50, 48]
+    # a finer map's rough levels are at least 3/8 of it
+    assert [cm.level_resolution(256, x) for x in (1e-4, 0.05, 0.1, 1.0)] == [256, 100, 96, 96]
+    assert [cm.level_resolution(32, x) for x in (1e-4, 1.0)] == [32, 32]
 
 
 def test_prefilter_roughness_zero_is_the_mirror():

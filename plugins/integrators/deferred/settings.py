@@ -45,7 +45,7 @@ LTC_SIZE_MIN, LTC_SIZE_DEFAULT = _area.LTC_SIZE_MIN, _area.LTC_SIZE_DEFAULT
 #: coefficients are ~1e-3 of A_0 and the kernel only grows.
 SH_ORDER_MAX = 8
 
-#: Least prefiltered face resolution (shading.realtime.ibl.cubemap.LEVEL_RES_MIN).
+#: Least prefilter_res accepted.
 PREFILTER_RES_MIN = 8
 
 #: Radius of ssao / gtao when ``ao_radius`` is -1 (unlimited makes no sense

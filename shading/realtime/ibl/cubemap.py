@@ -85,6 +85,14 @@ IRRADIANCE_CHUNK = 1 << 22
 #: 0.8 s to the default precompute.
 LEVEL_RES_MIN = 48
 
+#: ... and at least this fraction of the map's res, so a finer map refines
+#: its rough levels too (at the same share of the precompute): a rough
+#: level's bilinear reads in a sun's tails, where P falls as theta^-4 with
+#: the angle to it, err by ~h^2 P'' / 8 at texel h whatever the alpha (at
+#: alpha 0.25 under the sun, 30 degrees from it, 1024 samples: +0.24 % at
+#: 48, +0.09 % at 96, against Karis' integral).  3/8: res 128 keeps 48.
+LEVEL_RES_FRACTION = 0.375
+
 #: Smallest mip of the FIS source chain (a face of 2 x 2 texels: res >= 2
 #: keeps the clamped bilinear of the border pass well defined).
 MIP_RES_MIN = 2
@@ -137,7 +145,8 @@ LEVEL_ALPHA_RATIO = 1.3
 
 #: Face resolution of a filtered level of GGX alpha: ceil(RES_PER_ALPHA /
 #: alpha) (a texel of 2 / res rad at most 0.4 alpha: bilinear reads lower a lobe-wide peak by < 1 %),
-#: capped at the map's res and at least min(LEVEL_RES_MIN, res).
+#: capped at the map's res and at least LEVEL_RES_MIN and LEVEL_RES_FRACTION
+#: x res (but no more than res).
 RES_PER_ALPHA = 5.0
 
 #: GGX samples of the roughest level per sample of the narrowest (wide
@@ -238,10 +247,13 @@ def level_samples(samples: int, res: int, alpha: float) -> int:
 
 def level_resolution(res: int, alpha: float) -> int:
     """Face resolution of a level of GGX ``alpha``: ceil(RES_PER_ALPHA /
-    alpha), capped at res, at least min(LEVEL_RES_MIN, res); the mirror
-    (ALPHA_MIN) and every narrow level keep res."""
+    alpha), capped at res, at least max(LEVEL_RES_MIN, LEVEL_RES_FRACTION
+    res) but no more than res; the mirror (ALPHA_MIN) and every narrow
+    level keep res."""
+    res = int(res)
     want = int(math.ceil(RES_PER_ALPHA / max(float(alpha), 1e-6)))
-    return max(min(want, int(res)), min(LEVEL_RES_MIN, int(res)))
+    least = max(LEVEL_RES_MIN, int(math.ceil(LEVEL_RES_FRACTION * res)))
+    return max(min(want, res), min(least, res))
 
 
 # ---------------------------------------------------------------------------
@@ -991,7 +1003,7 @@ class EnvSampler:
         total = 0.0
         for _ in range(4):
             corners = _quadrant_corners(lum * (1.0 - keep))
-            power = corners_mean(corners).reshape(-1) * omega_q
+            power = _corners_mean(corners).reshape(-1) * omega_q
             total = power.sum()
             if not total > 0:
                 break
@@ -1120,7 +1132,7 @@ def _quadrant_corners(values):
     return interleave(interleave(padded, 2), 1)
 
 
-def corners_mean(corners):
+def _corners_mean(corners):
     """Mean of each quadrant's bilinear patch, numpy (6, 2r, 2r), from
     :func:`_quadrant_corners`'s grid."""
     c = corners
@@ -1410,10 +1422,9 @@ def _prefilter_texels(m, normals, alpha, samples, u1, u2, source, lod_bias, omeg
     # Density of l: G1(v) D(h) / (4 cos theta_v) = D(h) / 4 at v = n.
     pdf = microfacet.pdf_vndf_reflect_ggx(up, l_local, alpha, alpha)
     lod = fis_lod(pdf, samples, omega_p, lod_bias)
-    if FIS_FOOTPRINT_MAX is not None:
-        chord = dr.sqrt(dr.maximum(2.0 * (1.0 - l_local.z), 0.0))
-        scale = (4.0 * alpha * alpha + chord * chord) / dr.maximum(chord, 1e-12)
-        lod = dr.minimum(lod, dr.log2(FIS_FOOTPRINT_MAX * scale / math.sqrt(omega_p)))
+    chord = dr.sqrt(dr.maximum(2.0 * (1.0 - l_local.z), 0.0))
+    scale = (4.0 * alpha * alpha + chord * chord) / dr.maximum(chord, 1e-12)
+    lod = dr.minimum(lod, dr.log2(FIS_FOOTPRINT_MAX * scale / math.sqrt(omega_p)))
     lod = bounds.clamp(lod, 0.0, n_mips - 1.0)
     l0 = dr.minimum(dr.floor(lod), max(n_mips - 2, 0))
     lt = lod - l0

@@ -55,17 +55,24 @@ alpha, from the mirror to level 1 by a quadratic in alpha^2; the bright
 excess found by environment samples
 drawn inside each quadrant of a texel in proportion to its bilinear
 patch; filtered reads capped where the lobe changes faster than the
-footprint), at prefilter_samples 1024: 123 / 125 of 132 (median 0.04 % /
-0.06 %, largest 2.2 % / 2.5 %; 10 / 6 cells undecidable), at deferred's
-defaults (128, 64): 118 / 114; dielectric 131 and 131 of 132 (sun, sky;
-129 and 126 at the defaults).  With a source at twice the resolution
-(source_res = 2 res, not deferred's default: 1.6x the cold precompute):
-122 / 125 and 132 / 132.  Before the in-texel sampling (256 samples):
-119 / 118.  What remains: narrow lobes by the sun (roughness 0.05 at 20,
-30 and 60 degrees, 0.1 at 50: the source's bilinear blur of the sun,
--0.35 % at alpha 0.01 at res 128) and grazing views at 0.05 under the
-sky (89 degrees); cells whose own error is below the measurement's noise
-cannot be decided.
+footprint; rough levels at least 3/8 of res), at prefilter_res 256 and
+1024 samples: 127 / 124 of 132 (sun / sky; median |levels'| 0.04 %; the
+other 5 sun cells undecidable, so every decidable sun cell meets it);
+dielectric 131 and 131 (sun: the other undecidable); at res 128: 123 /
+125, dielectric 131 / 131; at deferred's defaults (128, 64): 118 / 114,
+dielectric 129 / 126.  What remains is the sky's roughness 0.05 at 30
+(0.012 % against 0.010 % allowed), 75 (0.086 / 0.073), 85 (0.053 /
+0.044) and 89 degrees (0.85 / 0.39; dielectric 0.80 / 0.27): mirror
+directions 1-15 degrees above its
+horizon, whose edge is 1.4 degrees in the 256 x 128 envmap.  At 89
+degrees level 1 (alpha 0.0031, a lobe about one texel wide at 256) reads
+-1.25 % against Karis' integral, -0.34 % of it the source cube's, the
+rest its own bilinear reads (1-D along the elevation: -1.2 % at worst
+between texel centres, Catmull-Rom +-0.3 %); at 128 the source alone is
+-2.4 %.  At res 128 the sun's narrow lobes failed instead (roughness 0.05
+at 60 degrees: level 1 +4.1 %, the sun's edge read across texels);
+cells whose own error is below the measurement's noise cannot be
+decided.
 White dielectric: > 5 % in 52 (sun) / 55 (sky) cells, from 30-50 degrees
 on at roughness <= 0.5 to 80-85 degrees at 0.8-1; > 20 % in 24 / 32
 cells, mostly at 75-89 degrees.  SH order 2 rings to -1.8 % of the
@@ -110,11 +117,15 @@ SS_SAMPLES = {"full": 1 << 18, "quick": 1 << 16, "tiny": 1 << 12}
 SS_EXACT_SAMPLES = {"full": 1 << 20, "quick": 1 << 18, "tiny": 1 << 12}
 #: The split-sum map's prefiltered map (prefilter_res, prefilter_samples):
 #: deferred's settings at their best, not its defaults (128, 64: see the
-#: report's note), since the map shows the method's own error (1024
+#: report's note), since the map shows the method's own error.  1024
 #: samples: the narrow levels' point set is the same at every texel, so
 #: its quadrature error is a bias ~ 1/samples, 0.16 % at roughness 0.1
-#: under the sky at 256, 0.05 % at 1024; about a minute a map).
-SS_PREFILTER = {"full": (128, 1024), "quick": (128, 256), "tiny": (32, 16)}
+#: under the sky at 256, 0.05 % at 1024.  Res 256 (Filament's cmgen
+#: default size): at 128 the narrow levels' texels, about one lobe wide,
+#: are read bilinearly across the sun's edge, +2.6 % at roughness 0.05
+#: and 60 degrees against the exact prefilter, +0.6 % at 256 (about 4
+#: minutes a prefilter at 256, 70 s at 128).
+SS_PREFILTER = {"full": (256, 1024), "quick": (128, 256), "tiny": (32, 16)}
 #: deferred's defaults (prefilter_res, prefilter_samples), whose levels'
 #: error the map reports beside (not at tiny).
 SS_DEFAULT = (128, 64)

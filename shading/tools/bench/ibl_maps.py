@@ -52,10 +52,10 @@ metal; median 1.8 % / 5.5 %, largest 28 % / 50 %); with the levels of
 shading.realtime.ibl.cubemap (the mirror and 21 levels at a constant
 alpha ratio, each at its own resolution, read by Catmull-Rom in log
 alpha, from the mirror to level 1 by a quadratic in alpha^2; the bright
-excess found by environment samples
-drawn inside each quadrant of a texel in proportion to its bilinear
-patch; filtered reads capped where the lobe changes faster than the
-footprint; rough levels at least 3/8 of res), at prefilter_res 256 and
+excess found by environment samples drawn inside each quadrant of a
+texel in proportion to its bilinear patch; filtered reads capped where
+the lobe changes faster than the footprint; rough levels at least 3/8
+of res), at prefilter_res 256 and
 1024 samples: 127 / 124 of 132 (sun / sky; median |levels'| 0.04 %; the
 other 5 sun cells undecidable, so every decidable sun cell meets it);
 dielectric 131 and 131 (sun: the other undecidable); at res 128: 123 /
@@ -63,8 +63,8 @@ dielectric 131 and 131 (sun: the other undecidable); at res 128: 123 /
 dielectric 129 / 126.  What remains is the sky's roughness 0.05 at 30
 (0.012 % against 0.010 % allowed), 75 (0.086 / 0.073), 85 (0.053 /
 0.044) and 89 degrees (0.85 / 0.39; dielectric 0.80 / 0.27): mirror
-directions 1-15 degrees above its
-horizon, whose edge is 1.4 degrees in the 256 x 128 envmap.  At 89
+directions 1-15 degrees above its horizon, whose edge is 1.4 degrees in
+the 256 x 128 envmap.  At 89
 degrees level 1 (alpha 0.0031, a lobe about one texel wide at 256) reads
 -1.25 % against Karis' integral, -0.34 % of it the source cube's, the
 rest its own bilinear reads (1-D along the elevation: -1.2 % at worst
